@@ -1,0 +1,5 @@
+"""Models of the AUV heading loop: physics, plant, controllers, allocators, reference, FMU wrappers.
+
+The plain-Python models (``plant``, ``smc``, ``pid``, ``allocation``, ``reference``) run without
+FMI; ``fmus`` wraps each as an FMI 2.0 co-simulation slave for pythonfmu (see build_fmus.py).
+"""

@@ -1,0 +1,263 @@
+"""The thin FMI 2.0 layer over the plain models: variable tables, units, checks, status.
+
+Each FMU class declares its variables once, in ``VARIABLES``; this module turns that table into
+pythonfmu variables and completes the modelDescription that pythonfmu leaves bare (units and
+``UnitDefinitions``, display units, min/max, output dependencies, initial unknowns, default
+experiment). Bad parameters are refused in ``exit_initialization_mode`` and non-finite inputs in
+``do_step``, each with a log message that names the variable and what would be valid; the
+outputs keep their last good values, so a host never reads NaN.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
+from pythonfmu import Boolean, DefaultExperiment, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from .physics import ParameterError, VehicleModel
+
+VERSION = "0.1.0"
+AUTHOR = "AUV heading co-simulation contributors"
+LICENSE = "MIT"
+
+DEG = 180.0 / math.pi
+# unit name -> (SI base-unit exponents, display units {name: factor})
+UNITS: dict[str, tuple[dict[str, int], dict[str, float]]] = {
+    "1": ({}, {}),
+    "s": ({"s": 1}, {}),
+    "1/s": ({"s": -1}, {}),
+    "m": ({"m": 1}, {}),
+    "m/s": ({"m": 1, "s": -1}, {}),
+    "rad": ({"rad": 1}, {"deg": DEG}),
+    "rad/s": ({"rad": 1, "s": -1}, {"deg/s": DEG}),
+    "rad/s2": ({"rad": 1, "s": -2}, {"deg/s2": DEG}),
+    "rad.s": ({"rad": 1, "s": 1}, {"deg.s": DEG}),
+    "s2/m2": ({"s": 2, "m": -2}, {}),
+    "kg/m3": ({"kg": 1, "m": -3}, {}),
+    "kg.m": ({"kg": 1, "m": 1}, {}),
+    "kg.m2": ({"kg": 1, "m": 2}, {}),
+    "kg/rad": ({"kg": 1, "rad": -1}, {}),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, {}),
+    "N.m/rad": ({"kg": 1, "m": 2, "s": -2, "rad": -1}, {}),
+    "N.m/(rad.s)": ({"kg": 1, "m": 2, "s": -3, "rad": -1}, {}),
+    "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, {}),
+    "1/(N.m)2": ({"kg": -2, "m": -4, "s": 4}, {}),
+}
+
+PARAMETER, INPUT, OUTPUT, LOCAL, CALCULATED = "parameter", "input", "output", "local", "calculated"
+_CAUSALITY = {PARAMETER: Fmi2Causality.parameter, INPUT: Fmi2Causality.input,
+              OUTPUT: Fmi2Causality.output, LOCAL: Fmi2Causality.local,
+              CALCULATED: Fmi2Causality.calculatedParameter}
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable: the single place its name, unit, meaning and range are written."""
+    name: str
+    causality: str
+    start: Any
+    unit: str | None = None
+    description: str = ""
+    min: float | None = None
+    max: float | None = None
+
+    @property
+    def kind(self) -> type:
+        return type(self.start)
+
+
+def param(name, start, unit=None, description="", **kw) -> Var:
+    return Var(name, PARAMETER, start, unit, description, **kw)
+
+
+def inp(name, start, unit=None, description="", **kw) -> Var:
+    return Var(name, INPUT, start, unit, description, **kw)
+
+
+def out(name, start, unit=None, description="", **kw) -> Var:
+    return Var(name, OUTPUT, start, unit, description, **kw)
+
+
+def local(name, start, unit=None, description="", **kw) -> Var:
+    return Var(name, LOCAL, start, unit, description, **kw)
+
+
+def calculated(name, start, unit=None, description="", **kw) -> Var:
+    return Var(name, CALCULATED, start, unit, description, **kw)
+
+
+ACTUATOR_LIMITS = ("delta_max", "delta_rate_max", "u_bow_max", "u_bow_rate_max")
+_NOMINAL_TEXT = {
+    "m33": ("kg.m2", "yaw inertia with added inertia, I_z - N_rdot"),
+    "N_ur": ("kg.m", "linear yaw damping coefficient (N_ur U r)"),
+    "N_rr": ("kg.m2", "quadratic yaw damping coefficient (N_rr |r| r)"),
+    "N_uud": ("kg/rad", "rudder effectiveness b_rudder = N_uud U^2"),
+    "b0": ("N.m", "bow thruster moment at zero speed"),
+    "alpha": ("s2/m2", "bow thruster decay, b_bow = b0 exp(-alpha U^2)"),
+    "delta_max": ("rad", "rudder amplitude limit"),
+    "delta_rate_max": ("rad/s", "rudder rate limit"),
+    "u_bow_max": ("1", "bow thruster command limit"),
+    "u_bow_rate_max": ("1/s", "bow thruster command rate limit"),
+}
+
+
+def nominal_name(field: str) -> str:
+    """FMU name of a nominal-model field: the limits keep their names, the rest get '_hat'."""
+    return field if field in ACTUATOR_LIMITS else field + "_hat"
+
+
+def nominal_model_variables(fields: tuple[str, ...]) -> tuple[Var, ...]:
+    """Parameters of a component's own nominal model; ``fields`` are VehicleModel fields."""
+    v = VehicleModel()
+    return tuple(param(nominal_name(f), float(getattr(v, f)), _NOMINAL_TEXT[f][0],
+                       f"Nominal model: {_NOMINAL_TEXT[f][1]}") for f in fields)
+
+
+def nominal_model(slave, fields: tuple[str, ...]) -> VehicleModel:
+    """The component's own VehicleModel from the parameters nominal_model_variables declared."""
+    return VehicleModel(**{f: getattr(slave, nominal_name(f)) for f in fields})
+
+
+class _UnitReal(Real):
+    """pythonfmu's Real with the unit, display unit and range it cannot write itself."""
+
+    def __init__(self, spec: Var, **kwargs):
+        super().__init__(spec.name, **kwargs)
+        self.spec = spec
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        real = node.find("Real")
+        spec = self.spec
+        if spec.unit is not None:
+            real.set("unit", spec.unit)
+            display = UNITS[spec.unit][1]
+            if display:
+                real.set("displayUnit", next(iter(display)))
+        if spec.min is not None:
+            real.set("min", f"{spec.min:.16g}")
+        if spec.max is not None:
+            real.set("max", f"{spec.max:.16g}")
+        return node
+
+
+def _fmi_variable(spec: Var):
+    causality = _CAUSALITY[spec.causality]
+    kw: dict[str, Any] = {"causality": causality, "description": spec.description or None}
+    if spec.causality == PARAMETER:
+        kw["variability"] = Fmi2Variability.fixed
+    elif spec.causality == CALCULATED:
+        kw["variability"] = Fmi2Variability.fixed
+        kw["initial"] = Fmi2Initial.calculated
+    elif spec.causality in (OUTPUT, LOCAL):
+        kw["initial"] = Fmi2Initial.exact
+        if spec.kind is not float:
+            kw["variability"] = Fmi2Variability.discrete
+    elif spec.kind is not float:
+        kw["variability"] = Fmi2Variability.discrete
+    if spec.kind is float:
+        if spec.unit not in UNITS:
+            raise ValueError(f"variable {spec.name}: unit {spec.unit!r} is not in UNITS")
+        return _UnitReal(spec, **kw)
+    return {bool: Boolean, int: Integer, str: String}[spec.kind](spec.name, **kw)
+
+
+class FmuRefusal(RuntimeError):
+    """Raised to make the FMI call fail after the reason has been logged."""
+
+
+class AuvSlave(Fmi2Slave):
+    """Base of every FMU here: registers VARIABLES, checks parameters and inputs, logs refusals."""
+
+    VARIABLES: ClassVar[tuple[Var, ...]] = ()
+    author = AUTHOR
+    license = LICENSE
+    version = VERSION
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=80.0, step_size=0.01)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.model = None
+        self.code_origin = f"{__package__}:{Path(__file__).resolve().parent}"
+        for spec in self.VARIABLES:
+            setattr(self, spec.name, spec.start)
+            self.register_variable(_fmi_variable(spec))
+        self.register_variable(String("code_origin", causality=Fmi2Causality.local,
+                                      variability=Fmi2Variability.fixed,
+                                      initial=Fmi2Initial.calculated,
+                                      description="Package and folder of the code this instance runs"))
+        self._inputs = tuple(s.name for s in self.VARIABLES if s.causality == INPUT and s.kind is float)
+        self._real_parameters = tuple(s.name for s in self.VARIABLES
+                                      if s.causality == PARAMETER and s.kind is float)
+
+    # --- what each FMU provides -------------------------------------------------------------
+    def make_model(self):
+        """Build the plain-Python model from the parameters; raise ParameterError if invalid."""
+        raise NotImplementedError
+
+    def step(self, t: float, h: float) -> None:
+        """Advance the model from t to t + h with the current inputs and publish its outputs."""
+        raise NotImplementedError
+
+    def publish(self, values: dict[str, float]) -> None:
+        for name, value in values.items():
+            setattr(self, name, value)
+
+    # --- FMI ------------------------------------------------------------------------------------
+    def refuse(self, message: str) -> None:
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+        raise FmuRefusal(message)
+
+    def exit_initialization_mode(self):
+        for name in self._real_parameters:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                self.refuse(f"parameter '{name}' = {value!r} is invalid: valid is a finite number")
+        try:
+            self.model = self.make_model()
+        except ParameterError as err:
+            self.refuse(str(err))
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.model is None:
+            self.refuse("doStep before exitInitializationMode")
+        for name in self._inputs:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                self.refuse(f"input '{name}' = {value!r} at t = {current_time:g} s is invalid: "
+                            f"valid is a finite number; the step was not taken")
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
+        self.step(current_time, step_size)
+        return True
+
+    # --- modelDescription -------------------------------------------------------------------
+    def to_xml(self, model_options=None) -> Element:
+        root = super().to_xml(model_options or {})
+        used = sorted({s.unit for s in self.VARIABLES if s.kind is float})
+        units = Element("UnitDefinitions")
+        for name in used:
+            exponents, display = UNITS[name]
+            unit = SubElement(units, "Unit", name=name)
+            SubElement(unit, "BaseUnit", {k: str(v) for k, v in exponents.items()})
+            for dname, factor in display.items():
+                SubElement(unit, "DisplayUnit", name=dname, factor=f"{factor:.16g}")
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
+
+        structure = root.find("ModelStructure")
+        outputs = structure.find("Outputs")
+        for unknown in outputs if outputs is not None else ():
+            # Outputs change only in doStep: no direct feedthrough from any input.
+            unknown.set("dependencies", "")
+        index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}
+        calc = [s for s in self.VARIABLES if s.causality == CALCULATED]
+        if calc:
+            initial = SubElement(structure, "InitialUnknowns")
+            for spec in calc:
+                SubElement(initial, "Unknown", index=str(index[spec.name]))
+        return root

@@ -1,0 +1,254 @@
+"""The six FMUs of the heading loop. Each class is the FMI face of one plain model: its variable
+table (names, units, meanings: the interface), how to build the model from the parameters, and one
+step. The physics and control laws live in the model modules, not here.
+"""
+from __future__ import annotations
+
+from .allocation import AllocatorParameters, QPAllocator, RudderAllocator, RudderAllocatorParameters
+from .fmu_base import (AuvSlave, calculated, inp, local, nominal_model, nominal_model_variables, out,
+                       param)
+from .physics import ParameterError, VehicleModel
+from .pid import PIDController, PIDParameters
+from .plant import PlantParameters, PlantState, YawPlant
+from .reference import ReferenceGenerator, ReferenceModelParameters, ReferenceParameters
+from .smc import SMCParameters, SlidingModeController
+
+_V = VehicleModel()
+
+# Inputs of both heading controllers (the PID takes the same ones, so the two are interchangeable).
+CONTROLLER_INPUTS = (
+    inp("psi", 0.0, "rad", "Measured heading"),
+    inp("r", 0.0, "rad/s", "Measured yaw rate"),
+    inp("U", 0.4, "m/s", "Measured surge speed"),
+    inp("psi_d", 0.0, "rad", "Desired heading"),
+    inp("psi_d_dot", 0.0, "rad/s", "Desired yaw rate"),
+    inp("psi_d_ddot", 0.0, "rad/s2", "Desired yaw acceleration"),
+)
+
+# Inputs and outputs of both allocators (the rudder-only baseline replaces the QP one).
+ALLOCATOR_PORTS = (
+    inp("tau_c", 0.0, "N.m", "Commanded yaw moment"),
+    inp("U", 0.4, "m/s", "Measured surge speed"),
+    out("delta_cmd", 0.0, "rad", "Rudder angle command"),
+    out("u_bow_cmd", 0.0, "1", "Bow thruster command (normalised)"),
+    out("tau_alloc", 0.0, "N.m", "Moment the commands give by the nominal model, B(U) u"),
+    out("residual", 0.0, "N.m", "Unallocated moment tau_c - B(U) u"),
+    out("solver_status", 1, None, "QP status (piqp: 1 solved, -1 max iterations, -2 primal "
+                                  "infeasible, -3 dual infeasible, -8 numerics, -9 unsolved)"),
+    out("iterations", 0, None, "QP solver iterations of the last step"),
+)
+
+
+class Plant(AuvSlave):
+    description = ("AUV yaw plant (REMUS-100-like): speed-dependent damping and actuator "
+                   "effectiveness, rudder and bow thruster with lag, rate limit and saturation, "
+                   "surge-speed lag, sinusoidal disturbance; RK4 on an internal step")
+    VARIABLES = (
+        param("I_z", 20.0, "kg.m2", "Rigid-body yaw moment of inertia"),
+        param("N_rdot", -30.0, "kg.m2", "Added yaw inertia (negative); m33 = I_z - N_rdot"),
+        param("N_ur", _V.N_ur, "kg.m", "Linear yaw damping: d33 = -N_ur U - N_rr |r|"),
+        param("N_rr", _V.N_rr, "kg.m2", "Quadratic (cross-flow) yaw damping"),
+        param("rho", 1026.0, "kg/m3", "Water density"),
+        param("L", 1.8, "m", "Hull length"),
+        param("Nprime_delta", 0.00505, "1", "Rudder moment coefficient; N_uud = 0.5 rho L^3 N'_delta"),
+        param("b0", _V.b0, "N.m", "Bow thruster moment at zero speed"),
+        param("alpha", _V.alpha, "s2/m2", "Bow thruster decay: b_bow = b0 exp(-alpha U^2)"),
+        param("delta_max", _V.delta_max, "rad", "Rudder amplitude limit"),
+        param("delta_rate_max", _V.delta_rate_max, "rad/s", "Rudder rate limit"),
+        param("T_delta", 0.1, "s", "Rudder servo time constant"),
+        param("u_bow_max", _V.u_bow_max, "1", "Bow thruster command limit"),
+        param("u_bow_rate_max", _V.u_bow_rate_max, "1/s", "Bow thruster rate limit"),
+        param("T_bow", 0.2, "s", "Bow thruster time constant"),
+        param("T_U", 1.0, "s", "Surge speed time constant (U follows U_cmd)"),
+        param("A_d", 1.0, "N.m", "Disturbance amplitude: tau_dist = A_d sin(2 pi t / T_d + phase_d)"),
+        param("T_d", 8.0, "s", "Disturbance period"),
+        param("phase_d", 0.0, "rad", "Disturbance phase"),
+        param("psi0", 0.0, "rad", "Initial heading"),
+        param("r0", 0.0, "rad/s", "Initial yaw rate"),
+        param("U0", 0.4, "m/s", "Initial surge speed"),
+        param("delta0", 0.0, "rad", "Initial rudder angle"),
+        param("u_bow0", 0.0, "1", "Initial bow thruster state"),
+        param("h_max", 0.005, "s", "Largest internal RK4 step (the step is split evenly)"),
+        calculated("m33", 50.0, "kg.m2", "Total yaw inertia I_z - N_rdot"),
+        calculated("N_uud", 15.1, "kg/rad", "Rudder effectiveness coefficient 0.5 rho L^3 N'_delta"),
+        inp("delta_cmd", 0.0, "rad", "Rudder angle command"),
+        inp("u_bow_cmd", 0.0, "1", "Bow thruster command"),
+        inp("U_cmd", 0.4, "m/s", "Commanded surge speed"),
+        out("psi", 0.0, "rad", "Heading (not wrapped: continuous through +-180 deg)"),
+        out("r", 0.0, "rad/s", "Yaw rate"),
+        out("U", 0.4, "m/s", "Surge speed"),
+        out("delta", 0.0, "rad", "Actual rudder angle"),
+        out("u_bow", 0.0, "1", "Actual bow thruster state"),
+        out("tau_act", 0.0, "N.m", "Actuator yaw moment b_rudder(U) delta + b_bow(U) u_bow"),
+        out("tau_dist", 0.0, "N.m", "Disturbance yaw moment"),
+        local("b_rudder", 0.0, "N.m/rad", "Rudder effectiveness at the current speed"),
+        local("b_bow", 0.0, "N.m", "Bow thruster effectiveness at the current speed"),
+        local("tau_damp", 0.0, "N.m", "Damping moment -d33(U, r) r"),
+    )
+
+    def make_model(self) -> YawPlant:
+        self.m33 = self.I_z - self.N_rdot
+        if not self.m33 > 0.0:
+            raise ParameterError("m33", self.m33, "> 0 (m33 = I_z - N_rdot; N_rdot is negative)")
+        self.N_uud = 0.5 * self.rho * self.L ** 3 * self.Nprime_delta
+        vehicle = VehicleModel(self.m33, self.N_ur, self.N_rr, self.N_uud, self.b0, self.alpha,
+                               self.delta_max, self.delta_rate_max, self.u_bow_max,
+                               self.u_bow_rate_max)
+        params = PlantParameters(vehicle, self.T_delta, self.T_bow, self.T_U, self.A_d, self.T_d,
+                                 self.phase_d, self.h_max)
+        plant = YawPlant(params, PlantState(self.psi0, self.r0, self.U0, self.delta0, self.u_bow0))
+        self.publish(plant.outputs())
+        return plant
+
+    def step(self, t: float, h: float) -> None:
+        self.model.step(t, h, self.delta_cmd, self.u_bow_cmd, self.U_cmd)
+        self.publish(self.model.outputs())
+
+
+SMC_MODEL = ("m33", "N_ur", "N_rr", "N_uud", "b0", "alpha", "delta_max", "u_bow_max")
+
+
+class SMC(AuvSlave):
+    description = ("Sliding-mode heading controller (corrected law): "
+                   "tau_c = m33_hat (psi_d_ddot - lambda e_dot) + d33_hat r - K switch(s / phi)")
+    VARIABLES = (
+        param("lambda", 1.0, "1/s", "Sliding surface slope: s = e_dot + lambda e", min=0.0),
+        param("K", 3.0, "N.m", "Switching gain when gain_schedule = 'constant'"),
+        param("K_factor", 1.4, "1", "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max'"),
+        param("gain_schedule", "tau_max", None, "'constant' (K) or 'tau_max' (K_factor * tau_max_hat(U))"),
+        param("phi", 0.1, "rad/s", "Boundary layer width"),
+        param("switching", "sat", None, "Switching function: 'sign', 'sat' or 'tanh'"),
+        *nominal_model_variables(SMC_MODEL),
+        *CONTROLLER_INPUTS,
+        out("tau_c", 0.0, "N.m", "Commanded yaw moment tau_eq + tau_sw"),
+        out("s", 0.0, "rad/s", "Sliding variable e_dot + lambda e"),
+        out("e", 0.0, "rad", "Heading error ssa(psi - psi_d)"),
+        out("tau_eq", 0.0, "N.m", "Equivalent control"),
+        out("tau_sw", 0.0, "N.m", "Switching control -K switch(s / phi)"),
+        local("e_dot", 0.0, "rad/s", "Heading error rate r - psi_d_dot"),
+        local("K_eff", 0.0, "N.m", "Switching gain in use"),
+    )
+
+    def make_model(self) -> SlidingModeController:
+        return SlidingModeController(SMCParameters(
+            getattr(self, "lambda"), self.K, self.K_factor, self.gain_schedule, self.phi,
+            self.switching, nominal_model(self, SMC_MODEL)))
+
+    def step(self, t: float, h: float) -> None:
+        o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, self.psi_d_ddot)
+        self.tau_c, self.s, self.e, self.tau_eq, self.tau_sw = o.tau_c, o.s, o.e, o.tau_eq, o.tau_sw
+        self.e_dot, self.K_eff = o.e_dot, o.K_eff
+
+
+PID_MODEL = ("N_uud", "b0", "alpha", "delta_max", "u_bow_max")
+
+
+class PID(AuvSlave):
+    description = ("PID heading controller (paper's baseline): tau_c = -(Kp e + Ki int e + Kd e_dot), "
+                   "conditional-integration anti-windup against tau_max_hat(U)")
+    VARIABLES = (
+        param("Kp", 20.0, "N.m/rad", "Proportional gain"),
+        param("Ki", 1.5, "N.m/(rad.s)", "Integral gain"),
+        param("Kd", 8.0, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot)"),
+        *nominal_model_variables(PID_MODEL),
+        *CONTROLLER_INPUTS,
+        out("tau_c", 0.0, "N.m", "Commanded yaw moment"),
+        out("e", 0.0, "rad", "Heading error ssa(psi - psi_d)"),
+        local("integral", 0.0, "rad.s", "Integral of e"),
+        local("tau_p", 0.0, "N.m", "Proportional part"),
+        local("tau_i", 0.0, "N.m", "Integral part"),
+        local("tau_d", 0.0, "N.m", "Derivative part"),
+        local("windup_hold", False, None, "True while anti-windup holds the integrator"),
+    )
+
+    def make_model(self) -> PIDController:
+        return PIDController(PIDParameters(self.Kp, self.Ki, self.Kd, nominal_model(self, PID_MODEL)))
+
+    def step(self, t: float, h: float) -> None:
+        o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, h)
+        self.tau_c, self.e, self.integral = o.tau_c, o.e, o.integral
+        self.tau_p, self.tau_i, self.tau_d, self.windup_hold = o.tau_p, o.tau_i, o.tau_d, o.windup_hold
+
+
+ALLOCATOR_MODEL = ("N_uud", "b0", "alpha", "delta_max", "delta_rate_max", "u_bow_max", "u_bow_rate_max")
+
+
+class _AllocatorSlave(AuvSlave):
+    def step(self, t: float, h: float) -> None:
+        a = self.model.allocate(self.tau_c, self.U, h)
+        self.delta_cmd, self.u_bow_cmd, self.tau_alloc, self.residual = (
+            a.delta_cmd, a.u_bow_cmd, a.tau_alloc, a.residual)
+        self.solver_status, self.iterations = a.status, a.iterations
+
+
+class Allocator(_AllocatorSlave):
+    description = ("QP control allocation (piqp) of the yaw moment to rudder and bow thruster: "
+                   "min W (B u - tau_c)^2 + u'Qu in normalised commands, amplitude and rate limits, "
+                   "speed-dependent B(U)")
+    VARIABLES = (
+        param("W", 1000.0, "1/(N.m)2", "Weight of the moment error"),
+        param("Q_rudder", 1.0, "1", "Weight of the normalised rudder command delta/delta_max"),
+        param("Q_bow", 1.0, "1", "Weight of the normalised bow command u_bow/u_bow_max"),
+        *nominal_model_variables(ALLOCATOR_MODEL),
+        param("delta0", 0.0, "rad", "Previous rudder command at the start"),
+        param("u_bow0", 0.0, "1", "Previous bow command at the start"),
+        *ALLOCATOR_PORTS,
+    )
+
+    def make_model(self) -> QPAllocator:
+        params = AllocatorParameters(self.W, self.Q_rudder, self.Q_bow,
+                                     nominal_model(self, ALLOCATOR_MODEL))
+        return QPAllocator(params, self.delta0, self.u_bow0)
+
+
+RUDDER_MODEL = ("N_uud", "delta_max", "delta_rate_max")
+
+
+class RudderAllocator(_AllocatorSlave):
+    description = ("Rudder-only allocation (the paper's SMC without CA): "
+                   "delta_cmd = sat(tau_c / b_rudder(U)), rate limited; bow thruster at zero")
+    VARIABLES = (
+        *nominal_model_variables(RUDDER_MODEL),
+        param("U_min", 0.05, "m/s", "Speed floor for dividing by b_rudder(U)"),
+        param("delta0", 0.0, "rad", "Previous rudder command at the start"),
+        *ALLOCATOR_PORTS,
+    )
+
+    def make_model(self) -> RudderAllocator:
+        return RudderAllocator(RudderAllocatorParameters(nominal_model(self, RUDDER_MODEL), self.U_min),
+                               self.delta0)
+
+
+class Reference(AuvSlave):
+    description = ("Heading and speed reference from profile tables, with an optional third-order "
+                   "reference model (Fossen) limiting the desired yaw rate and acceleration")
+    VARIABLES = (
+        param("heading_table_deg", "0 30", None,
+              "Desired heading profile, 'time_s heading_deg; ...' with strictly increasing times"),
+        param("heading_interpolation", "previous", None, "'previous' (steps) or 'linear'"),
+        param("speed_table", "0 0.4; 40 0.8", None, "Commanded speed profile, 'time_s speed_m/s; ...'"),
+        param("speed_interpolation", "previous", None, "'previous' (steps) or 'linear'"),
+        param("use_reference_model", False, None, "Filter the heading through the reference model"),
+        param("wn", 1.0, "rad/s", "Reference model natural frequency"),
+        param("zeta", 1.0, "1", "Reference model relative damping"),
+        param("rate_max", 0.3, "rad/s", "Reference model yaw-rate limit"),
+        param("accel_max", 0.12, "rad/s2", "Reference model yaw-acceleration limit"),
+        out("psi_d", 0.0, "rad", "Desired heading"),
+        out("psi_d_dot", 0.0, "rad/s", "Desired yaw rate"),
+        out("psi_d_ddot", 0.0, "rad/s2", "Desired yaw acceleration"),
+        out("U_cmd", 0.4, "m/s", "Commanded surge speed"),
+    )
+
+    def make_model(self) -> ReferenceGenerator:
+        model = ReferenceModelParameters(self.wn, self.zeta, self.rate_max, self.accel_max)
+        ref = ReferenceGenerator(ReferenceParameters(
+            self.heading_table_deg, self.speed_table, self.heading_interpolation,
+            self.speed_interpolation, bool(self.use_reference_model), model))
+        self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = ref.at(0.0)
+        return ref
+
+    def step(self, t: float, h: float) -> None:
+        self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = self.model.step(t, h)
+
+
+ALL_FMUS = (Plant, SMC, Allocator, RudderAllocator, PID, Reference)

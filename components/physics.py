@@ -1,0 +1,116 @@
+"""Yaw physics of the AUV, written once and used by every model that needs it.
+
+The corrected model of ``shared/design/physics.md`` (the paper's eqs. 2-6 with its sign and
+dimension errors fixed). Small named functions in the style of Fossen's PythonVehicleSimulator.
+Sign convention: positive rudder angle and positive bow command both give a positive yaw moment.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+
+def ssa(angle: float) -> float:
+    """Smallest signed angle: wrap ``angle`` (rad) to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def sat(x: float, limit: float) -> float:
+    """Saturate ``x`` to [-limit, limit]."""
+    return -limit if x < -limit else (limit if x > limit else x)
+
+
+def clip(x: float, lower: float, upper: float) -> float:
+    return lower if x < lower else (upper if x > upper else x)
+
+
+def rudder_effectiveness(U: float, N_uud: float) -> float:
+    """b_rudder(U) = N_uud U^2 (N.m per rad); N_uud = 0.5 rho L^3 N'_delta (not L^4 as in eq. 5)."""
+    return N_uud * U * U
+
+
+def bow_effectiveness(U: float, b0: float, alpha: float) -> float:
+    """b_bow(U) = b0 exp(-alpha U^2) (N.m per unit command): cross-flow kills the tunnel thruster."""
+    return b0 * math.exp(-alpha * U * U)
+
+
+def yaw_damping(U: float, r: float, N_ur: float, N_rr: float) -> float:
+    """d33(U, r) = -N_ur U - N_rr |r| (N.m.s), positive for the negative N_ur, N_rr of a stable hull."""
+    return -N_ur * U - N_rr * abs(r)
+
+
+@dataclass
+class VehicleModel:
+    """Yaw-plane vehicle and actuator constants: the nominal REMUS-100-like set of physics.md.
+
+    The plant uses the true values; each controller and allocator holds its own copy (the nominal
+    model), which may differ from the plant's.
+    """
+    m33: float = 50.0            # kg.m2, I_z - N_rdot = 20 - (-30)
+    N_ur: float = -7.0           # kg.m, linear yaw damping N_ur U
+    N_rr: float = -49.0          # kg.m2, cross-flow drag N_rr |r|
+    N_uud: float = 15.1          # kg/rad, rudder lift 0.5 rho L^3 N'_delta
+    b0: float = 14.0             # N.m, 20 N tunnel thruster at a 0.7 m arm
+    alpha: float = 4.0           # s2/m2, bow thruster decay with speed
+    delta_max: float = math.radians(30.0)       # rad
+    delta_rate_max: float = math.radians(60.0)  # rad/s
+    u_bow_max: float = 1.0       # 1
+    u_bow_rate_max: float = 2.0  # 1/s
+
+    def b_rudder(self, U: float) -> float:
+        return rudder_effectiveness(U, self.N_uud)
+
+    def b_bow(self, U: float) -> float:
+        return bow_effectiveness(U, self.b0, self.alpha)
+
+    def d33(self, U: float, r: float) -> float:
+        return yaw_damping(U, r, self.N_ur, self.N_rr)
+
+    def tau_max(self, U: float) -> float:
+        """Largest yaw moment both actuators give together at speed U (N.m)."""
+        return self.b_rudder(U) * self.delta_max + self.b_bow(U) * self.u_bow_max
+
+    def validate(self) -> None:
+        require_positive("m33", self.m33)
+        require_range("N_ur", self.N_ur, upper=0.0, valid="<= 0 (a damping coefficient)")
+        require_range("N_rr", self.N_rr, upper=0.0, valid="<= 0 (a damping coefficient)")
+        require_range("N_uud", self.N_uud, lower=0.0, valid=">= 0")
+        require_range("b0", self.b0, lower=0.0, valid=">= 0")
+        require_range("alpha", self.alpha, lower=0.0, valid=">= 0")
+        for name in ("delta_max", "delta_rate_max", "u_bow_max", "u_bow_rate_max"):
+            require_positive(name, getattr(self, name))
+
+
+def bang_bang_time(m33: float, dpsi: float, tau_max: float) -> float:
+    """Shortest time to turn by dpsi (rad) from rest to rest with |tau| <= tau_max, no damping."""
+    return 2.0 * math.sqrt(m33 * abs(dpsi) / tau_max)
+
+
+class ParameterError(ValueError):
+    """A parameter outside its valid range; the message names it and the range."""
+
+    def __init__(self, name: str, value, valid: str):
+        super().__init__(f"parameter '{name}' = {value!r} is invalid: valid is {valid}")
+        self.name = name
+
+
+def require_finite(name: str, value: float) -> None:
+    if not math.isfinite(value):
+        raise ParameterError(name, value, "a finite number")
+
+
+def require_positive(name: str, value: float) -> None:
+    require_finite(name, value)
+    if value <= 0.0:
+        raise ParameterError(name, value, "> 0")
+
+
+def require_range(name: str, value: float, lower: float = -math.inf, upper: float = math.inf,
+                  valid: str | None = None) -> None:
+    require_finite(name, value)
+    if not lower <= value <= upper:
+        raise ParameterError(name, value, valid or f"in [{lower}, {upper}]")
+
+
+def vehicle_field_names() -> tuple[str, ...]:
+    return tuple(f.name for f in fields(VehicleModel))

@@ -1,0 +1,141 @@
+"""Heading and speed reference: profile tables and an optional third-order reference model.
+
+A profile is a text table of breakpoints, ``"t0 v0; t1 v1; ..."`` (times in s, strictly increasing),
+held as steps (``previous``) or interpolated (``linear``), constant beyond both ends.
+
+The reference model is Fossen's third-order filter (a first-order low-pass in series with a
+mass-spring-damper, all poles at -wn for zeta = 1) with the desired rate and acceleration limited,
+so that the demanded manoeuvre stays within the vehicle's authority:
+
+    psi_d''' = wn^3 (psi_r - psi_d) - (2 zeta + 1) wn^2 psi_d' - (2 zeta + 1) wn psi_d''
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+from .physics import ParameterError, require_positive, sat, ssa
+
+INTERPOLATIONS = ("previous", "linear")
+
+
+@dataclass(frozen=True)
+class Profile:
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+    interpolation: str = "previous"
+
+    @classmethod
+    def parse(cls, text: str, name: str, interpolation: str = "previous", scale: float = 1.0) -> "Profile":
+        """Parse ``"t0 v0; t1 v1; ..."``; ``name`` is the parameter named in errors."""
+        if interpolation not in INTERPOLATIONS:
+            raise ParameterError(f"{name} interpolation", interpolation, f"one of {list(INTERPOLATIONS)}")
+        times, values = [], []
+        rows = [row.strip() for row in text.replace("\n", ";").split(";") if row.strip()]
+        if not rows:
+            raise ParameterError(name, text, "at least one 'time value' pair, e.g. '0 30; 30 -60'")
+        for k, row in enumerate(rows):
+            cells = row.replace(",", " ").split()
+            try:
+                t, v = (float(c) for c in cells)
+            except ValueError:
+                raise ParameterError(name, text, f"'time value' pairs separated by ';' "
+                                     f"(entry {k + 1}, {row!r}, is not two numbers)") from None
+            if not (math.isfinite(t) and math.isfinite(v)):
+                raise ParameterError(name, text, f"finite numbers (entry {k + 1}: {row!r})")
+            if times and t <= times[-1]:
+                raise ParameterError(name, text, f"strictly increasing times (entry {k + 1}: {row!r})")
+            times.append(t)
+            values.append(v * scale)
+        return cls(tuple(times), tuple(values), interpolation)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        """Value and slope at time t."""
+        k = bisect.bisect_right(self.times, t) - 1
+        if k < 0:
+            return self.values[0], 0.0
+        if self.interpolation == "previous" or k == len(self.times) - 1:
+            return self.values[k], 0.0
+        t0, t1, v0, v1 = self.times[k], self.times[k + 1], self.values[k], self.values[k + 1]
+        slope = (v1 - v0) / (t1 - t0)
+        return v0 + slope * (t - t0), slope
+
+
+@dataclass
+class ReferenceModelParameters:
+    wn: float = 1.0              # rad/s, natural frequency
+    zeta: float = 1.0            # 1, relative damping
+    rate_max: float = 0.3        # rad/s, desired yaw-rate limit
+    accel_max: float = 0.12      # rad/s2, desired yaw-acceleration limit
+    h_max: float = 0.001         # s, largest internal integration step
+
+    def validate(self) -> None:
+        for name in ("wn", "zeta", "rate_max", "accel_max", "h_max"):
+            require_positive(name, getattr(self, name))
+
+
+class ReferenceModel:
+    """Third-order reference filter with rate and acceleration saturation."""
+
+    def __init__(self, params: ReferenceModelParameters, psi0: float):
+        params.validate()
+        self.p = params
+        self.x = [psi0, 0.0, 0.0]  # psi_d, psi_d_dot, psi_d_ddot
+
+    def step(self, h: float, target: float) -> tuple[float, float, float]:
+        p = self.p
+        n = max(1, math.ceil(h / p.h_max - 1e-9))
+        dt = h / n
+        c1, c2, c3 = p.wn ** 3, (2.0 * p.zeta + 1.0) * p.wn ** 2, (2.0 * p.zeta + 1.0) * p.wn
+        x, v, a = self.x
+        for _ in range(n):
+            error = ssa(target - x)  # turn the short way round
+            jerk = c1 * error - c2 * v - c3 * a
+            a = sat(a + dt * jerk, p.accel_max)
+            v_free = v + dt * a
+            v = sat(v_free, p.rate_max)
+            if v != v_free:
+                a = 0.0  # at the rate limit the acceleration is spent; keep the outputs consistent
+            x = x + dt * v
+        self.x = [x, v, a]
+        return x, v, a
+
+
+@dataclass
+class ReferenceParameters:
+    heading_table_deg: str = "0 30"
+    speed_table: str = "0 0.4; 40 0.8"
+    heading_interpolation: str = "previous"
+    speed_interpolation: str = "previous"
+    use_reference_model: bool = False
+    model: ReferenceModelParameters | None = None
+
+
+class ReferenceGenerator:
+    """Outputs psi_d, psi_d_dot, psi_d_ddot (rad, rad/s, rad/s2) and U_cmd (m/s)."""
+
+    def __init__(self, params: ReferenceParameters | None = None):
+        self.p = params or ReferenceParameters()
+        p = self.p
+        self.heading = Profile.parse(p.heading_table_deg, "heading_table_deg",
+                                     p.heading_interpolation, scale=math.pi / 180.0)
+        self.speed = Profile.parse(p.speed_table, "speed_table", p.speed_interpolation)
+        if min(self.speed.values) < 0.0:
+            raise ParameterError("speed_table", p.speed_table, "speeds >= 0 m/s")
+        self.filter = (ReferenceModel(p.model or ReferenceModelParameters(), self.heading(0.0)[0])
+                       if p.use_reference_model else None)
+
+    def at(self, t: float) -> tuple[float, float, float, float]:
+        """Reference at time t without the filter (the filter is stateful: use ``step``)."""
+        psi, psi_dot = self.heading(t)
+        return psi, psi_dot, 0.0, self.speed(t)[0]
+
+    def step(self, t: float, h: float) -> tuple[float, float, float, float]:
+        """The reference at t + h, after a step of length h from t."""
+        if self.filter is None:
+            return self.at(t + h)
+        target = self.heading(t + h)[0]
+        psi_d, rate, accel = self.filter.step(h, target)
+        return psi_d, rate, accel, self.speed(t + h)[0]
+
