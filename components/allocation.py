@@ -8,7 +8,7 @@ QP allocator (physics.md), in commands normalised by their amplitude limits, x =
 B_n = [b_rudder(U) delta_max, b_bow(U) u_bow_max] (N.m at full deflection). The box is never empty:
 x_prev is clipped into the amplitude box before the rate box is built around it. Solved with piqp.
 
-RudderAllocator is the paper's "without CA" baseline: all of tau_c on the rudder.
+RudderOnlyAllocator (RudderAllocator.fmu) is the paper's "without CA" baseline: all of tau_c on the rudder.
 """
 from __future__ import annotations
 
@@ -102,7 +102,7 @@ class QPAllocator:
 
 
 @dataclass
-class RudderAllocatorParameters:
+class RudderOnlyParameters:
     model: VehicleModel = field(default_factory=VehicleModel)
     U_min: float = 0.05   # m/s, below this the rudder has no authority; avoid dividing by ~0
 
@@ -111,11 +111,11 @@ class RudderAllocatorParameters:
         require_positive("U_min", self.U_min)
 
 
-class RudderAllocator:
+class RudderOnlyAllocator:
     """delta_cmd = sat(tau_c / b_rudder(U)), rate limited; the bow thruster stays at zero."""
 
-    def __init__(self, params: RudderAllocatorParameters | None = None, delta0: float = 0.0):
-        self.p = params or RudderAllocatorParameters()
+    def __init__(self, params: RudderOnlyParameters | None = None, delta0: float = 0.0):
+        self.p = params or RudderOnlyParameters()
         self.p.validate()
         m = self.p.model
         if abs(delta0) > m.delta_max:

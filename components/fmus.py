@@ -4,7 +4,7 @@ step. The physics and control laws live in the model modules, not here.
 """
 from __future__ import annotations
 
-from .allocation import AllocatorParameters, QPAllocator, RudderAllocator, RudderAllocatorParameters
+from .allocation import AllocatorParameters, QPAllocator, RudderOnlyAllocator, RudderOnlyParameters
 from .fmu_base import (AuvSlave, calculated, inp, local, nominal_model, nominal_model_variables, out,
                        param)
 from .physics import ParameterError, VehicleModel
@@ -214,8 +214,8 @@ class RudderAllocator(_AllocatorSlave):
         *ALLOCATOR_PORTS,
     )
 
-    def make_model(self) -> RudderAllocator:
-        return RudderAllocator(RudderAllocatorParameters(nominal_model(self, RUDDER_MODEL), self.U_min),
+    def make_model(self) -> RudderOnlyAllocator:
+        return RudderOnlyAllocator(RudderOnlyParameters(nominal_model(self, RUDDER_MODEL), self.U_min),
                                self.delta0)
 
 
