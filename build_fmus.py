@@ -139,7 +139,7 @@ def compile_status_shim(source: Path, workdir: Path, quiet: bool) -> Path | None
         return None
     out = workdir / "shim.so"
     subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}",
-                    f'-DREAL_LIBRARY="{REAL_LIBRARY}"', str(source), "-o", str(out), "-ldl"],
+                    f'-DREAL_LIBRARY="{REAL_LIBRARY}"', "-DSTATUS_VR=0", str(source), "-o", str(out), "-ldl"],
                    check=True)
     return out
 

@@ -69,9 +69,13 @@ class QPAllocator:
         self.rate_max = np.array([m.delta_rate_max, m.u_bow_rate_max])
         self.x_prev = np.array([delta0, u_bow0]) / self.u_max
         self.Q = np.diag([self.p.Q_rudder, self.p.Q_bow])
-        self._P = np.asfortranarray(2.0 * self.Q + 2.0 * self.p.W * np.ones((2, 2)))
+        self._P = np.asfortranarray(np.eye(2))
         self.solver = piqp.DenseSolver()
         self.solver.settings.verbose = False
+        # Across B the cost is steep (W |B|^2), along it nearly flat (Q): a loose stop leaves x
+        # off along the flat direction. At 1e-12 x agrees with exact enumeration to ~1e-6.
+        for name in ("eps_abs", "eps_rel", "eps_duality_gap_abs", "eps_duality_gap_rel"):
+            setattr(self.solver.settings, name, 1e-12)
         self._piqp = piqp
         self._set_up = False
 

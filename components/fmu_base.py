@@ -167,8 +167,25 @@ def _fmi_variable(spec: Var):
     return {bool: Boolean, int: Integer, str: String}[spec.kind](spec.name, **kw)
 
 
+FMI2_OK, FMI2_ERROR = 0, 3
+STATUS_VARIABLE = "fmi_status"  # value reference 0 in every FMU here; the status shim reads it
+
+
 class FmuRefusal(RuntimeError):
-    """Raised to make the FMI call fail after the reason has been logged."""
+    """Raised to make the FMI call fail after the reason has been logged (no status shim)."""
+
+
+def has_status_shim(resources: str | None) -> bool:
+    """True when build_fmus.py installed the status shim beside pythonfmu's binary.
+
+    With the shim, a refusal sets ``fmi_status`` and returns: the shim reports fmi2Error. Without
+    it, only a Python exception makes the call fail (pythonfmu reports fmi2Fatal, and mishandles
+    the references of an instance that raised, so the shim is the path to rely on).
+    """
+    if not resources:
+        return False
+    binaries = Path(resources).parent / "binaries"
+    return any((binaries / platform / "pythonfmu-export.so").is_file() for platform in ("linux64",))
 
 
 class AuvSlave(Fmi2Slave):
@@ -183,6 +200,12 @@ class AuvSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.model = None
+        self.fmi_status = FMI2_OK
+        self._shimmed = has_status_shim(kwargs.get("resources"))
+        self.register_variable(Integer(STATUS_VARIABLE, causality=Fmi2Causality.local,
+                                       variability=Fmi2Variability.discrete, initial=Fmi2Initial.exact,
+                                       description="FMI status of this instance: 0 ok, 3 error "
+                                                   "(a parameter or an input was refused)"))
         self.code_origin = f"{__package__}:{Path(__file__).resolve().parent}"
         for spec in self.VARIABLES:
             setattr(self, spec.name, spec.start)
@@ -209,30 +232,35 @@ class AuvSlave(Fmi2Slave):
             setattr(self, name, value)
 
     # --- FMI ------------------------------------------------------------------------------------
-    def refuse(self, message: str) -> None:
+    def refuse(self, message: str) -> bool:
+        """Log why the call fails and make it fail with fmi2Error; returns False for doStep."""
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
-        raise FmuRefusal(message)
+        self.fmi_status = FMI2_ERROR
+        if not self._shimmed:
+            raise FmuRefusal(message)
+        return False
 
     def exit_initialization_mode(self):
         for name in self._real_parameters:
             value = getattr(self, name)
             if not math.isfinite(value):
-                self.refuse(f"parameter '{name}' = {value!r} is invalid: valid is a finite number")
+                return self.refuse(f"parameter '{name}' = {value!r} is invalid: valid is a finite number")
         try:
             self.model = self.make_model()
         except ParameterError as err:
-            self.refuse(str(err))
+            self.model = None
+            return self.refuse(str(err))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.model is None:
-            self.refuse("doStep before exitInitializationMode")
+            return self.refuse("doStep without a successful exitInitializationMode")
         for name in self._inputs:
             value = getattr(self, name)
             if not math.isfinite(value):
-                self.refuse(f"input '{name}' = {value!r} at t = {current_time:g} s is invalid: "
-                            f"valid is a finite number; the step was not taken")
+                return self.refuse(f"input '{name}' = {value!r} at t = {current_time:g} s is invalid: "
+                                   f"valid is a finite number; the step was not taken")
         if not (step_size > 0.0 and math.isfinite(step_size)):
-            self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
+            return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
         self.step(current_time, step_size)
         return True
 

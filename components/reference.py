@@ -1,7 +1,8 @@
 """Heading and speed reference: profile tables and an optional third-order reference model.
 
-A profile is a text table of breakpoints, ``"t0 v0; t1 v1; ..."`` (times in s, strictly increasing),
-held as steps (``previous``) or interpolated (``linear``), constant beyond both ends.
+A profile is a text table of breakpoints, ``"t0 v0; t1 v1; ..."`` (times in s, strictly increasing,
+pairs separated by ``;`` or new lines, numbers by spaces or a comma), held as steps (``previous``)
+or interpolated (``linear``), constant beyond both ends.
 
 The reference model is Fossen's third-order filter (a first-order low-pass in series with a
 mass-spring-damper, all poles at -wn for zeta = 1) with the desired rate and acceleration limited,
@@ -27,10 +28,12 @@ class Profile:
     interpolation: str = "previous"
 
     @classmethod
-    def parse(cls, text: str, name: str, interpolation: str = "previous", scale: float = 1.0) -> "Profile":
-        """Parse ``"t0 v0; t1 v1; ..."``; ``name`` is the parameter named in errors."""
+    def parse(cls, text: str, name: str, interpolation: str = "previous", scale: float = 1.0,
+              interpolation_name: str = "interpolation") -> "Profile":
+        """Parse ``"t0 v0; t1 v1; ..."``; ``name`` and ``interpolation_name`` are the parameters
+        named in errors."""
         if interpolation not in INTERPOLATIONS:
-            raise ParameterError(f"{name} interpolation", interpolation, f"one of {list(INTERPOLATIONS)}")
+            raise ParameterError(interpolation_name, interpolation, f"one of {list(INTERPOLATIONS)}")
         times, values = [], []
         rows = [row.strip() for row in text.replace("\n", ";").split(";") if row.strip()]
         if not rows:
@@ -51,8 +54,8 @@ class Profile:
         return cls(tuple(times), tuple(values), interpolation)
 
     def __call__(self, t: float) -> tuple[float, float]:
-        """Value and slope at time t."""
-        k = bisect.bisect_right(self.times, t) - 1
+        """Value and slope at time t; a breakpoint counts as reached within 1 ns (round-off)."""
+        k = bisect.bisect_right(self.times, t + 1e-9) - 1
         if k < 0:
             return self.values[0], 0.0
         if self.interpolation == "previous" or k == len(self.times) - 1:
@@ -118,9 +121,10 @@ class ReferenceGenerator:
     def __init__(self, params: ReferenceParameters | None = None):
         self.p = params or ReferenceParameters()
         p = self.p
-        self.heading = Profile.parse(p.heading_table_deg, "heading_table_deg",
-                                     p.heading_interpolation, scale=math.pi / 180.0)
-        self.speed = Profile.parse(p.speed_table, "speed_table", p.speed_interpolation)
+        self.heading = Profile.parse(p.heading_table_deg, "heading_table_deg", p.heading_interpolation,
+                                     math.pi / 180.0, "heading_interpolation")
+        self.speed = Profile.parse(p.speed_table, "speed_table", p.speed_interpolation, 1.0,
+                                   "speed_interpolation")
         if min(self.speed.values) < 0.0:
             raise ParameterError("speed_table", p.speed_table, "speeds >= 0 m/s")
         self.filter = (ReferenceModel(p.model or ReferenceModelParameters(), self.heading(0.0)[0])

@@ -61,6 +61,8 @@ class FmuUnderTest:
         getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
                   "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}[v.type]
         value = getter([v.valueReference])[0]
+        if v.type == "Boolean":
+            return bool(value)
         return value.decode() if isinstance(value, bytes) else value
 
     def initialize(self) -> "FmuUnderTest":

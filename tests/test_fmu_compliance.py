@@ -94,3 +94,10 @@ def test_every_fmu_runs_alone_in_simulate_fmu(name):
     assert len(result) > 10
     for field in result.dtype.names:
         assert np.all(np.isfinite(result[field].astype(float))), field
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_status_variable_has_value_reference_zero_for_the_status_shim(name):
+    md = read_model_description(str(fmu_path(name)))
+    status = next(v for v in md.modelVariables if v.valueReference == 0 and v.type == "Integer")
+    assert status.name == "fmi_status"

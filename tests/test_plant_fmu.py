@@ -140,3 +140,19 @@ def test_internal_step_does_not_change_the_result_beyond_rk4_accuracy(plant):
     a = coarse.run(10.0, 0.01, OUTS, **kw)[-1]
     b = fine.run(10.0, 0.01, OUTS, **kw)[-1]
     assert a["psi"] == pytest.approx(b["psi"], rel=1e-6)
+
+
+def test_the_plain_model_is_usable_without_fmi_and_the_fmu_adds_nothing(plant):
+    from components.physics import VehicleModel
+    from components.plant import PlantParameters, YawPlant
+
+    # The FMU computes N_uud from rho, L and N'_delta (15.109); the table rounds it to 15.1.
+    direct = YawPlant(PlantParameters(VehicleModel(N_uud=N_UUD)))  # A_d = 1, as in the FMU below
+    fmu = plant(A_d=1.0)
+    for k in range(300):
+        cmd = dict(delta_cmd=0.3 * math.sin(k / 30), u_bow_cmd=0.5, U_cmd=0.6)
+        direct.step(k * 0.01, 0.01, **cmd)
+        fmu.step(0.01, **cmd)
+    for name, value in direct.outputs().items():
+        if name in OUTS:
+            assert fmu.get(name) == pytest.approx(value, rel=1e-12, abs=1e-15), name

@@ -1,11 +1,15 @@
 /* FMI 2.0 status shim around pythonfmu's binary.
  *
- * pythonfmu 0.7 turns every Python exception into fmi2Fatal ("all instances irreparably
- * corrupted") and a False doStep into fmi2Discard. A refused parameter or a NaN input is neither:
- * the instance is intact and only this instance cannot go on, which FMI 2.0 calls fmi2Error.
- * This library is the FMU's binary; it loads pythonfmu's library from the same folder, forwards
- * every call, and reports fmi2Fatal as fmi2Error (return codes and log messages alike).
- * build_fmus.py compiles it with the C compiler of the build machine, where there is one.
+ * pythonfmu 0.7 cannot return fmi2Error: a Python exception becomes fmi2Fatal ("all instances
+ * irreparably corrupted", and pythonfmu then releases the instance's references twice), and a
+ * False doStep becomes fmi2Discard. A refused parameter or a NaN input is neither: the instance is
+ * intact and only it cannot go on, which FMI 2.0 calls fmi2Error.
+ *
+ * So the Python side never raises for a refusal: it logs the reason and sets the Integer variable
+ * fmi_status (value reference STATUS_VR) to 3. This library is the FMU's binary; it loads
+ * pythonfmu's library from the same folder, forwards every call, reports fmi2Error after an
+ * initialization or a step that set fmi_status, and reports fmi2Fatal as fmi2Error (return codes
+ * and log messages alike). build_fmus.py compiles it where the build machine has a C compiler.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -18,6 +22,9 @@
 
 #ifndef REAL_LIBRARY
 #define REAL_LIBRARY "pythonfmu-export.so"
+#endif
+#ifndef STATUS_VR
+#define STATUS_VR 0
 #endif
 
 typedef struct {
@@ -51,13 +58,22 @@ static void log_demoted(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
                         fmi2String category, fmi2String message, ...)
 {
     Instance *inst = (Instance *)env;
-    char text[8192];
+    char text[8192], escaped[2 * sizeof text];
     va_list args;
     va_start(args, message);
     vsnprintf(text, sizeof text, message, args);
     va_end(args);
+    /* The host may or may not format the message (fmpy does not): pass it as a format with
+     * every '%' doubled, so that both kinds of host show the same text. */
+    char *out = escaped;
+    for (const char *in = text; *in; in++) {
+        if (*in == '%')
+            *out++ = '%';
+        *out++ = *in;
+    }
+    *out = '\0';
     if (inst->host.logger)
-        inst->host.logger(inst->host.componentEnvironment, name, demote(status), category, "%s", text);
+        inst->host.logger(inst->host.componentEnvironment, name, demote(status), category, escaped);
 }
 
 #define REAL(fn) ((fn##TYPE *)symbol(#fn))
@@ -113,7 +129,6 @@ FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const f
 FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
                               fmi2Boolean stopDef, fmi2Real t1), (UNWRAP(c), tolDef, tol, t0, stopDef, t1))
 FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (UNWRAP(c)))
-FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (UNWRAP(c)))
 FORWARD(fmi2Terminate, (fmi2Component c), (UNWRAP(c)))
 FORWARD(fmi2Reset, (fmi2Component c), (UNWRAP(c)))
 FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (UNWRAP(c), vr, n, v))
@@ -137,7 +152,29 @@ FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference 
                                       const fmi2Integer order[], const fmi2Real v[]), (UNWRAP(c), vr, n, order, v))
 FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], fmi2Real v[]), (UNWRAP(c), vr, n, order, v))
-FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior), (UNWRAP(c), t, h, noPrior))
+/* The worse of the call's own status and the instance's fmi_status (a refused doStep returns
+ * False, which pythonfmu reports as fmi2Discard: with fmi_status set it is an fmi2Error). */
+static fmi2Status with_instance_status(fmi2Component c, fmi2Status s)
+{
+    fmi2GetIntegerTYPE *get = REAL(fmi2GetInteger);
+    const fmi2ValueReference vr = STATUS_VR;
+    fmi2Integer value = 0;
+    if (s < fmi2Error && get && get(UNWRAP(c), &vr, 1, &value) == fmi2OK && value >= fmi2Error)
+        return fmi2Error;
+    return s;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    fmi2ExitInitializationModeTYPE *f = REAL(fmi2ExitInitializationMode);
+    return f ? with_instance_status(c, demote(f(UNWRAP(c)))) : fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior)
+{
+    fmi2DoStepTYPE *f = REAL(fmi2DoStep);
+    return f ? with_instance_status(c, demote(f(UNWRAP(c), t, h, noPrior))) : fmi2Error;
+}
 FORWARD(fmi2CancelStep, (fmi2Component c), (UNWRAP(c)))
 FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (UNWRAP(c), k, v))
 FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (UNWRAP(c), k, v))

@@ -1,0 +1,161 @@
+"""Allocator.fmu against two independent solvers of the same QP, and the rudder-only baseline.
+
+The test rebuilds each step's problem from the FMU's previous outputs and the physics.md limits,
+then solves it with scipy's bounded least squares and with exact active-set enumeration.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import random
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from fmu_harness import FmuUnderTest, fmu_path
+
+N_UUD, B0, ALPHA = 15.1, 14.0, 4.0
+DELTA_MAX, DELTA_RATE, BOW_MAX, BOW_RATE = math.radians(30), math.radians(60), 1.0, 2.0
+W, QR, QB = 1000.0, 1.0, 1.0
+
+
+def effectiveness(U):
+    """Moment at full deflection of each actuator (N.m)."""
+    return np.array([N_UUD * U ** 2 * DELTA_MAX, B0 * math.exp(-ALPHA * U ** 2) * BOW_MAX])
+
+
+def bounds(prev_u, h):
+    prev = np.clip(np.array(prev_u) / [DELTA_MAX, BOW_MAX], -1, 1)
+    rate = np.array([DELTA_RATE / DELTA_MAX, BOW_RATE / BOW_MAX]) * h
+    return np.maximum(-1, prev - rate), np.minimum(1, prev + rate)
+
+
+def cost(x, B, tau):
+    return W * (B @ x - tau) ** 2 + QR * x[0] ** 2 + QB * x[1] ** 2
+
+
+def by_lsq_linear(B, tau, lo, hi):
+    A = np.vstack([math.sqrt(W) * B, np.diag([math.sqrt(QR), math.sqrt(QB)])])
+    b = np.array([math.sqrt(W) * tau, 0.0, 0.0])
+    return lsq_linear(A, b, bounds=(lo, hi), method="bvls", tol=1e-14).x
+
+
+def by_enumeration(B, tau, lo, hi):
+    """Each variable free, at its lower or at its upper bound: solve, keep the best feasible."""
+    H = W * np.outer(B, B) + np.diag([QR, QB])
+    g = W * tau * B
+    best = None
+    for state in itertools.product(("free", "lo", "hi"), repeat=2):
+        x = np.array([lo[i] if s == "lo" else hi[i] if s == "hi" else np.nan for i, s in enumerate(state)])
+        free = [i for i, s in enumerate(state) if s == "free"]
+        fixed = [i for i, s in enumerate(state) if s != "free"]
+        if free:
+            rhs = g[free] - H[np.ix_(free, fixed)] @ x[fixed] if fixed else g[free]
+            x[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        if np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12):
+            if best is None or cost(x, B, tau) < cost(best, B, tau):
+                best = x
+    return best
+
+
+@pytest.fixture
+def allocator():
+    made = []
+
+    def make(name="Allocator", **params):
+        f = FmuUnderTest(fmu_path(name), **params).initialize()
+        made.append(f)
+        return f
+
+    yield make
+    for f in made:
+        f.close()
+
+
+def test_qp_agrees_with_two_independent_solvers_on_1000_random_cases(allocator):
+    fmu = allocator()
+    rng = random.Random(2024)
+    prev = (0.0, 0.0)
+    saturated = 0
+    for case in range(1000):
+        tau = rng.choice([rng.uniform(-2, 2), rng.uniform(-15, 15)])
+        U = rng.uniform(0.1, 1.2)
+        h = rng.choice([0.01, 0.05, 0.2, 1.0])  # from tight rate boxes to the whole amplitude box
+        fmu.step(h, tau_c=tau, U=U)
+        lo, hi = bounds(prev, h)
+        B = effectiveness(U)
+        x = np.array([fmu.get("delta_cmd") / DELTA_MAX, fmu.get("u_bow_cmd") / BOW_MAX])
+        x_ls, x_en = by_lsq_linear(B, tau, lo, hi), by_enumeration(B, tau, lo, hi)
+        assert np.allclose(x_ls, x_en, atol=1e-7), case
+        assert np.all(x >= lo - 1e-9) and np.all(x <= hi + 1e-9), case
+        assert np.allclose(x, x_en, atol=1e-5), (case, x, x_en)
+        assert cost(x, B, tau) <= cost(x_en, B, tau) * (1 + 1e-6) + 1e-9, case
+        assert fmu.get("solver_status") == 1
+        assert fmu.get("residual") == pytest.approx(tau - B @ x, abs=1e-6)
+        assert fmu.get("tau_alloc") == pytest.approx(B @ x, abs=1e-6)
+        saturated += bool(np.any(np.isclose(x, lo) | np.isclose(x, hi)))
+        prev = (fmu.get("delta_cmd"), fmu.get("u_bow_cmd"))
+    assert saturated > 300  # the cases exercise the bounds, not only the interior
+
+
+def _settle(fmu, tau, U, steps=400):
+    for _ in range(steps):
+        fmu.step(0.01, tau_c=tau, U=U)
+    return fmu.get("delta_cmd"), fmu.get("u_bow_cmd")
+
+
+@pytest.mark.parametrize("U, low, high", [(0.4, 0.96, 0.98), (0.8, 0.0, 0.10)])
+def test_bow_share_depends_on_speed(allocator, U, low, high):
+    delta, u_bow = _settle(allocator(), 0.5, U)
+    rudder = N_UUD * U ** 2 * delta
+    bow = B0 * math.exp(-ALPHA * U ** 2) * u_bow
+    share = abs(bow) / (abs(bow) + abs(rudder))
+    assert low <= share <= high
+    assert rudder + bow == pytest.approx(0.5, rel=1e-3)  # attainable: allocated almost exactly
+
+
+def test_unattainable_moment_gets_the_largest_moment_of_the_right_sign(allocator):
+    delta, u_bow = _settle(allocator(), -30.0, 0.4)
+    assert delta == pytest.approx(-DELTA_MAX, abs=1e-6)
+    assert u_bow == pytest.approx(-BOW_MAX, abs=1e-6)
+
+
+def test_commands_respect_the_rate_limits(allocator):
+    fmu = allocator()
+    prev = (0.0, 0.0)
+    for k in range(200):
+        fmu.step(0.01, tau_c=8.0 if (k // 50) % 2 == 0 else -8.0, U=0.4)
+        now = (fmu.get("delta_cmd"), fmu.get("u_bow_cmd"))
+        assert abs(now[0] - prev[0]) <= DELTA_RATE * 0.01 * (1 + 1e-6)
+        assert abs(now[1] - prev[1]) <= BOW_RATE * 0.01 * (1 + 1e-6)
+        prev = now
+
+
+def test_previous_command_outside_the_amplitude_box_still_gives_a_feasible_problem(allocator):
+    fmu = allocator(delta0=1.0, u_bow0=-3.0)  # beyond both limits
+    fmu.step(0.01, tau_c=0.0, U=0.4)
+    assert abs(fmu.get("delta_cmd")) <= DELTA_MAX + 1e-12
+    assert abs(fmu.get("u_bow_cmd")) <= BOW_MAX + 1e-12
+    assert fmu.get("solver_status") == 1
+
+
+def test_rudder_only_puts_everything_on_the_rudder(allocator):
+    fmu = allocator("RudderAllocator")
+    for _ in range(100):
+        fmu.step(0.01, tau_c=0.2, U=0.8)
+    b = N_UUD * 0.8 ** 2
+    assert fmu.get("delta_cmd") == pytest.approx(0.2 / b, rel=1e-9)
+    assert fmu.get("u_bow_cmd") == 0.0
+    assert fmu.get("residual") == pytest.approx(0.0, abs=1e-12)
+
+
+def test_rudder_only_saturates_and_reports_the_residual(allocator):
+    fmu = allocator("RudderAllocator")
+    prev = 0.0
+    for _ in range(100):
+        fmu.step(0.01, tau_c=-5.0, U=0.4)
+        assert abs(fmu.get("delta_cmd") - prev) <= DELTA_RATE * 0.01 * (1 + 1e-9)
+        prev = fmu.get("delta_cmd")
+    assert prev == pytest.approx(-DELTA_MAX)
+    assert fmu.get("residual") == pytest.approx(-5.0 + N_UUD * 0.16 * DELTA_MAX, rel=1e-9)

@@ -1,0 +1,127 @@
+"""SMC.fmu and PID.fmu against their control laws written out here (physics.md), wrap included."""
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from fmu_harness import FmuUnderTest, fmu_path
+
+M33, N_UR, N_RR, N_UUD, B0, ALPHA = 50.0, -7.0, -49.0, 15.1, 14.0, 4.0
+DELTA_MAX = math.radians(30)
+
+
+def tau_max(U):
+    return N_UUD * U ** 2 * DELTA_MAX + B0 * math.exp(-ALPHA * U ** 2)
+
+
+def wrap(a):
+    """[-pi, pi) by a different route than the code's modulo: atan2, then move +pi to -pi."""
+    w = math.atan2(math.sin(a), math.cos(a))
+    return -math.pi if w >= math.pi else w
+
+
+def smc_law(psi, r, U, psi_d, psi_d_dot, psi_d_ddot, lam, K, phi, switch):
+    e = wrap(psi - psi_d)
+    e_dot = r - psi_d_dot
+    s = e_dot + lam * e
+    d33 = -N_UR * U - N_RR * abs(r)
+    x = s / phi
+    sw = {"sign": math.copysign(1.0, x) if x else 0.0, "sat": max(-1.0, min(1.0, x)),
+          "tanh": math.tanh(x)}[switch]
+    return M33 * (psi_d_ddot - lam * e_dot) + d33 * r - K * sw, s, e
+
+
+@pytest.fixture
+def fmu():
+    made = []
+
+    def make(name, **params):
+        f = FmuUnderTest(fmu_path(name), **params).initialize()
+        made.append(f)
+        return f
+
+    yield make
+    for f in made:
+        f.close()
+
+
+@pytest.mark.parametrize("switching", ["sign", "sat", "tanh"])
+@pytest.mark.parametrize("schedule", ["constant", "tau_max"])
+def test_smc_moment_matches_the_corrected_law_on_random_states(fmu, switching, schedule):
+    lam, K, K_factor, phi = 1.3, 2.5, 1.4, 0.1
+    smc = fmu("SMC", **{"lambda": lam, "K": K, "K_factor": K_factor, "phi": phi,
+                        "switching": switching, "gain_schedule": schedule})
+    rng = random.Random(7)
+    for _ in range(200):
+        x = dict(psi=rng.uniform(-4, 4), r=rng.uniform(-0.5, 0.5), U=rng.uniform(0.2, 1.0),
+                 psi_d=rng.uniform(-4, 4), psi_d_dot=rng.uniform(-0.2, 0.2),
+                 psi_d_ddot=rng.uniform(-0.1, 0.1))
+        smc.step(0.01, **x)
+        gain = K if schedule == "constant" else K_factor * tau_max(x["U"])
+        tau, s, e = smc_law(**x, lam=lam, K=gain, phi=phi, switch=switching)
+        assert smc.get("tau_c") == pytest.approx(tau, rel=1e-12, abs=1e-12)
+        assert smc.get("s") == pytest.approx(s, rel=1e-12, abs=1e-12)
+        assert smc.get("e") == pytest.approx(e, abs=1e-12)
+        assert smc.get("tau_eq") + smc.get("tau_sw") == pytest.approx(tau, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("psi_deg, psi_d_deg, e_deg", [
+    (179.0, -179.0, -2.0), (-179.0, 179.0, 2.0), (350.0, 10.0, -20.0), (-720.0 + 5.0, 0.0, 5.0),
+])
+def test_smc_heading_error_is_wrapped_the_short_way(fmu, psi_deg, psi_d_deg, e_deg):
+    smc = fmu("SMC", gain_schedule="constant", K=1.0, phi=0.1)
+    smc.step(0.01, psi=math.radians(psi_deg), psi_d=math.radians(psi_d_deg), r=0.0, U=0.4)
+    assert math.degrees(smc.get("e")) == pytest.approx(e_deg, abs=1e-9)
+    # Across the wrap, the moment turns the vehicle the short way (towards negative e: positive tau).
+    assert math.copysign(1, smc.get("tau_c")) == -math.copysign(1, e_deg)
+
+
+def test_smc_nominal_model_is_its_own(fmu):
+    # The controller's m33_hat differs from the plant's: only the equivalent part scales with it.
+    a = fmu("SMC", m33_hat=50.0, gain_schedule="constant", K=0.0001)
+    b = fmu("SMC", m33_hat=25.0, gain_schedule="constant", K=0.0001)
+    x = dict(psi=0.0, r=0.1, U=0.4, psi_d=0.2, psi_d_dot=0.0, psi_d_ddot=0.05)
+    a.step(0.01, **x)
+    b.step(0.01, **x)
+    lam, e_dot = 1.0, 0.1
+    assert a.get("tau_eq") - b.get("tau_eq") == pytest.approx(25.0 * (0.05 - lam * e_dot), rel=1e-12)
+
+
+def test_pid_integral_grows_linearly_under_a_constant_error(fmu):
+    pid = fmu("PID", Kp=20.0, Ki=1.5, Kd=8.0)
+    e = math.radians(-2.0)  # psi below psi_d: a positive moment, well inside the authority
+    h = 0.01
+    for k in range(1, 301):
+        pid.step(h, psi=0.0, psi_d=-e, r=0.0, U=0.4)
+        # The demand at step k uses the integral of the k - 1 steps before it.
+        assert pid.get("tau_c") == pytest.approx(-(20.0 * e + 1.5 * e * h * (k - 1)), rel=1e-9)
+    assert pid.get("integral") == pytest.approx(e * 3.0, rel=1e-9)
+
+
+def test_pid_derivative_acts_on_the_rate_error(fmu):
+    pid = fmu("PID", Kp=0.0, Ki=0.0, Kd=8.0)
+    pid.step(0.01, psi=0.0, psi_d=0.0, r=0.05, psi_d_dot=0.02, U=0.4)
+    assert pid.get("tau_c") == pytest.approx(-8.0 * 0.03, rel=1e-12)
+
+
+def test_pid_anti_windup_holds_the_integrator_while_the_demand_is_beyond_authority(fmu):
+    pid = fmu("PID", Kp=20.0, Ki=1.5, Kd=0.0)
+    # 60 deg of error asks 20 * 1.05 = 21 N.m, beyond the 8.65 N.m available at 0.4 m/s.
+    for _ in range(500):
+        pid.step(0.01, psi=0.0, psi_d=math.radians(60), r=0.0, U=0.4)
+    assert pid.get("windup_hold") is True
+    assert pid.get("integral") == pytest.approx(0.0, abs=1e-12)
+    # Inside the authority the integrator runs again.
+    for _ in range(100):
+        pid.step(0.01, psi=0.0, psi_d=math.radians(5), r=0.0, U=0.4)
+    assert pid.get("windup_hold") is False
+    assert pid.get("integral") == pytest.approx(-math.radians(5) * 1.0, rel=0.02)
+
+
+def test_pid_integral_state_is_clamped_to_the_authority(fmu):
+    pid = fmu("PID", Kp=0.0, Ki=1.5, Kd=0.0)
+    for _ in range(3000):  # 30 s of 5 deg error would integrate to 2.6 rad.s
+        pid.step(0.01, psi=0.0, psi_d=math.radians(5), r=0.0, U=0.4)
+    assert abs(pid.get("tau_i")) <= tau_max(0.4) * (1 + 1e-9)

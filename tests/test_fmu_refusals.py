@@ -1,0 +1,93 @@
+"""Bad parameters are refused at initialization, bad inputs at doStep: fmi2Error and a log message
+naming the variable and the valid range; the host never sees a crash or a NaN output."""
+from __future__ import annotations
+
+import math
+
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from fmu_harness import FmuUnderTest, fmu_path
+
+FMI2_ERROR = 3
+NAN, INF = float("nan"), float("inf")
+
+BAD_PARAMETERS = [
+    ("Plant", {"I_z": 10.0, "N_rdot": 15.0}, "m33", "> 0"),
+    ("Plant", {"delta_max": -0.1}, "delta_max", "> 0"),
+    ("Plant", {"u_bow_rate_max": 0.0}, "u_bow_rate_max", "> 0"),
+    ("Plant", {"T_delta": -1.0}, "T_delta", "> 0"),
+    ("Plant", {"N_ur": 3.0}, "N_ur", "<= 0"),
+    ("Plant", {"delta0": 1.0}, "delta0", "delta_max"),
+    ("Plant", {"A_d": NAN}, "A_d", "finite"),
+    ("Plant", {"h_max": INF}, "h_max", "finite"),
+    ("SMC", {"m33_hat": 0.0}, "m33", "> 0"),
+    ("SMC", {"lambda": -1.0}, "lambda", "> 0"),
+    ("SMC", {"phi": NAN}, "phi", "finite"),
+    ("SMC", {"switching": "signum"}, "switching", "'sat'"),
+    ("SMC", {"gain_schedule": "adaptive"}, "gain_schedule", "'tau_max'"),
+    ("SMC", {"gain_schedule": "constant", "K": 0.0}, "K", "> 0"),
+    ("PID", {"Kd": -8.0}, "Kd", ">= 0"),
+    ("Allocator", {"Q_bow": 0.0}, "Q_bow", "> 0"),
+    ("Allocator", {"Q_rudder": -1.0}, "Q_rudder", "> 0"),
+    ("Allocator", {"W": 0.0}, "W", "> 0"),
+    ("Allocator", {"delta_rate_max": -1.0}, "delta_rate_max", "> 0"),
+    ("Allocator", {"u_bow_max": NAN}, "u_bow_max", "finite"),
+    ("RudderAllocator", {"delta_max": 0.0}, "delta_max", "> 0"),
+    ("Reference", {"heading_table_deg": "0 30; ten 20"}, "heading_table_deg", "entry 2"),
+    ("Reference", {"heading_table_deg": "0 30; 10"}, "heading_table_deg", "pairs"),
+    ("Reference", {"heading_table_deg": ""}, "heading_table_deg", "at least one"),
+    ("Reference", {"heading_table_deg": "5 30; 5 40"}, "heading_table_deg", "increasing"),
+    ("Reference", {"heading_table_deg": "0 nan"}, "heading_table_deg", "finite"),
+    ("Reference", {"speed_table": "0 -0.4"}, "speed_table", ">= 0"),
+    ("Reference", {"heading_interpolation": "cubic"}, "heading_interpolation", "'linear'"),
+    ("Reference", {"use_reference_model": True, "accel_max": 0.0}, "accel_max", "> 0"),
+]
+
+
+@pytest.mark.parametrize("name, params, variable, valid", BAD_PARAMETERS,
+                         ids=[f"{n}-{v}-{i}" for i, (n, _, v, _) in enumerate(BAD_PARAMETERS)])
+def test_bad_parameter_is_refused_with_fmi2error_naming_it(name, params, variable, valid):
+    fmu = FmuUnderTest(fmu_path(name), **params)
+    fmu.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException) as err:
+        fmu.fmu.exitInitializationMode()
+    assert err.value.status == FMI2_ERROR
+    errors = [text for status, text in fmu.messages if status == FMI2_ERROR]
+    assert any(f"'{variable}" in t and valid in t for t in errors), fmu.messages
+    fmu.fmu.freeInstance()
+
+
+BAD_INPUTS = [
+    ("Plant", "delta_cmd", NAN), ("Plant", "U_cmd", INF), ("SMC", "psi", NAN), ("SMC", "U", -INF),
+    ("PID", "r", NAN), ("Allocator", "tau_c", NAN), ("Allocator", "U", INF),
+    ("RudderAllocator", "tau_c", NAN),
+]
+
+
+@pytest.mark.parametrize("name, variable, value", BAD_INPUTS)
+def test_non_finite_input_is_refused_by_dostep_and_outputs_stay_finite(name, variable, value):
+    fmu = FmuUnderTest(fmu_path(name)).initialize()
+    fmu.step(0.01)  # one good step
+    outputs = [v.name for v in fmu.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    before = {o: fmu.get(o) for o in outputs}
+    fmu.set(**{variable: value})
+    with pytest.raises(FMICallException) as err:
+        fmu.fmu.doStep(currentCommunicationPoint=fmu.t, communicationStepSize=0.01)
+    assert err.value.status == FMI2_ERROR
+    assert any(f"input '{variable}'" in t and "finite" in t for s, t in fmu.messages if s == FMI2_ERROR)
+    after = {o: fmu.get(o) for o in outputs}
+    assert after == before and all(math.isfinite(v) for v in after.values())
+    fmu.fmu.freeInstance()
+
+
+def test_an_instance_refused_once_does_not_spoil_the_next_one():
+    bad = FmuUnderTest(fmu_path("SMC"), phi=-1.0)
+    bad.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        bad.fmu.exitInitializationMode()
+    bad.fmu.freeInstance()
+    good = FmuUnderTest(fmu_path("SMC")).initialize()
+    good.step(0.01, psi=0.0, psi_d=0.1, U=0.4)
+    assert good.get("tau_c") > 0.0
+    good.close()

@@ -1,0 +1,81 @@
+"""Which code each FMU runs when all are loaded in one process (pythonfmu shares same-named modules).
+
+The shared physics is one package bundled in every FMU under a name made from its source hash.
+These tests load FMUs together and ask each instance which package and folder it runs.
+"""
+from __future__ import annotations
+
+import hashlib
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import build_fmus
+from fmu_harness import FmuUnderTest, fmu_path
+
+
+def bundled_package(fmu: Path) -> tuple[str, str]:
+    """(package name, sha256 of its sources) as found inside the FMU archive."""
+    with zipfile.ZipFile(fmu) as z:
+        names = [n for n in z.namelist() if n.startswith("resources/auv_components_") and n.endswith(".py")]
+        package = names[0].split("/")[1]
+        h = hashlib.sha256()
+        for n in sorted(names):
+            h.update(z.read(n))
+    return package, h.hexdigest()
+
+
+def test_all_fmus_in_one_process_each_run_the_package_they_bundle():
+    instances = [FmuUnderTest(fmu_path(n), instance_name=n) for n in build_fmus.FMU_NAMES]
+    try:
+        for inst in instances:
+            inst.initialize()
+            package, _ = bundled_package(fmu_path(inst.md.modelName))
+            name, folder = inst.get("code_origin").split(":", 1)
+            assert name == package
+            # The folder is inside this FMU's own extraction, not another FMU's.
+            assert Path(folder).resolve().is_relative_to(Path(inst.unzipdir).resolve()) or \
+                _same_sources(Path(folder), package, inst)
+    finally:
+        for inst in instances:
+            inst.close()
+
+
+def _same_sources(folder: Path, package: str, inst: FmuUnderTest) -> bool:
+    """A folder of another FMU is acceptable only if it holds byte-identical sources."""
+    own = Path(inst.unzipdir) / "resources" / package
+    return all((folder / p.name).read_bytes() == p.read_bytes() for p in own.glob("*.py"))
+
+
+def test_all_fmus_built_together_bundle_one_identical_package():
+    found = {bundled_package(fmu_path(n)) for n in build_fmus.FMU_NAMES}
+    assert len(found) == 1
+    (package, _), = found
+    assert package == build_fmus.package_name(build_fmus.source_digest())
+
+
+def test_two_plants_built_from_different_sources_each_run_their_own_physics(tmp_path):
+    # A variant of the components whose disturbance is a constant 5 N.m.
+    src = tmp_path / "components"
+    shutil.copytree(build_fmus.components_dir(), src, ignore=shutil.ignore_patterns("__pycache__"))
+    plant_py = src / "plant.py"
+    text = plant_py.read_text()
+    original = "    return p.A_d * math.sin(2.0 * math.pi * t / p.T_d + p.phase_d)\n"
+    assert original in text
+    plant_py.write_text(text.replace(original, "    return 5.0\n"))
+    build_fmus.build(tmp_path / "fmus", ("Plant",), src=src, quiet=True)
+    variant_fmu = tmp_path / "fmus" / "Plant.fmu"
+    assert bundled_package(variant_fmu)[0] != bundled_package(fmu_path("Plant"))[0]
+
+    nominal = FmuUnderTest(fmu_path("Plant"), instance_name="nominal").initialize()
+    variant = FmuUnderTest(variant_fmu, instance_name="variant").initialize()
+    try:
+        for fmu in (nominal, variant):
+            fmu.step(1.0, delta_cmd=0.0, u_bow_cmd=0.0, U_cmd=0.4)
+        assert nominal.get("tau_dist") == pytest.approx(0.7071067811865476)  # sin(2 pi / 8)
+        assert variant.get("tau_dist") == 5.0
+    finally:
+        nominal.close()
+        variant.close()
