@@ -1,0 +1,137 @@
+"""How the components step: Gauss-Seidel or Jacobi over a fixed communication step.
+
+Both move values along the connections with a plan made once: for each component, a list of
+(source values, source index, input index) copied into its input array before it steps.
+
+- Gauss-Seidel: one component after another in an order derived from the connection graph; each
+  sees the outputs its predecessors produced in this step.
+- Jacobi: every component steps from the values of the previous step (libcosim's master).
+"""
+from __future__ import annotations
+
+from fmpy.fmi2 import fmi2Real
+
+from .slave import Slave
+from .system import System
+
+
+def stepping_order(system: System) -> list[str]:
+    """Sources first, then along the connections; a cycle is entered at the component declared first.
+
+    Within a feedback loop any order gives the loop one step of delay; entering it where the file
+    declares first keeps the order predictable (and the file can give an explicit order).
+    """
+    if system.order:
+        return list(system.order)
+    names = [c.name for c in system.components]
+    feeds = {n: set() for n in names}
+    for conn in system.connections:
+        if conn.start.component != conn.end.component:
+            feeds[conn.end.component].add(conn.start.component)
+    order: list[str] = []
+    placed: set[str] = set()
+    while len(order) < len(names):
+        ready = [n for n in names if n not in placed and feeds[n] <= placed]
+        nxt = ready[0] if ready else next(n for n in names if n not in placed)
+        order.append(nxt)
+        placed.add(nxt)
+    return order
+
+
+class Plan:
+    """The copy lists of every component, and the events that change them over time."""
+
+    def __init__(self, system: System, slaves: dict[str, Slave]):
+        self.slaves = slaves
+        self.transfers: dict[str, list] = {}
+        self.positions: dict[tuple[str, str], int] = {}
+        inputs: dict[str, list[str]] = {n: [] for n in slaves}
+        sources: dict[tuple[str, str], tuple] = {}
+        for conn in system.connections:
+            src = slaves[conn.start.component]
+            sources[(conn.end.component, conn.end.variable)] = (src.real_values, src.real_index[conn.start.variable])
+        for ev in system.events:
+            key = (ev.target.component, ev.target.variable)
+            if key not in sources:  # not connected: hold its start value until the event
+                start = next(v for v in slaves[key[0]].md.modelVariables if v.name == key[1]).start
+                sources[key] = (_constant(float(start or 0.0)), 0)
+        for (comp, var) in sources:
+            inputs[comp].append(var)
+        for name, slave in slaves.items():
+            slave.connect_inputs(inputs[name])
+            self.transfers[name] = []
+            for j, var in enumerate(inputs[name]):
+                values, i = sources[(name, var)]
+                self.transfers[name].append((values, i, j))
+                self.positions[(name, var)] = j
+        self.events = sorted(system.events, key=lambda e: e.at)
+
+    def apply_events(self, t: float) -> list:
+        """Make the events due at t take effect; return those that did."""
+        due = []
+        while self.events and self.events[0].at <= t + 1e-12:
+            ev = self.events.pop(0)
+            comp, var = ev.target.component, ev.target.variable
+            j = self.positions[(comp, var)]
+            self.transfers[comp] = [(v, i, k) for (v, i, k) in self.transfers[comp] if k != j]
+            self.transfers[comp].append((_constant(ev.value), 0, j))
+            due.append(ev)
+        return due
+
+    def feed(self, name: str) -> None:
+        """Copy the current source values into a component's inputs and write them."""
+        dst = self.slaves[name].input_values
+        for values, i, j in self.transfers[name]:
+            dst[j] = values[i]
+        self.slaves[name].write_inputs()
+
+
+def _constant(value: float):
+    """A one-element array: a constant (an event's value) in a copy list."""
+    arr = (fmi2Real * 1)()
+    arr[0] = value
+    return arr
+
+
+class Algorithm:
+    name = ""
+
+    def __init__(self, plan: Plan, order: list[str]):
+        self.plan = plan
+        self.sequence = [(n, plan.slaves[n]) for n in order]
+
+    def propagate(self) -> None:
+        """Initialization: inputs from the current outputs, in stepping order."""
+        for name, slave in self.sequence:
+            self.plan.feed(name)
+            slave.read()
+
+    def step(self, t: float, h: float) -> None:
+        raise NotImplementedError
+
+
+class GaussSeidel(Algorithm):
+    name = "gauss-seidel"
+
+    def step(self, t: float, h: float) -> None:
+        feed = self.plan.feed
+        for name, slave in self.sequence:
+            feed(name)
+            slave.step(t, h)
+            slave.read()
+
+
+class Jacobi(Algorithm):
+    name = "jacobi"
+
+    def step(self, t: float, h: float) -> None:
+        feed = self.plan.feed
+        for name, _ in self.sequence:
+            feed(name)
+        for _, slave in self.sequence:
+            slave.step(t, h)
+        for _, slave in self.sequence:
+            slave.read()
+
+
+ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}

@@ -1,0 +1,170 @@
+"""One FMU instance as the master sees it: names resolved to value references once, values moved
+through preallocated ctypes arrays, every FMI status checked.
+
+fmpy's ``getReal``/``setReal`` build new ctypes arrays on each call; the hot path here calls the
+loaded FMI functions directly on arrays made once.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmpy import calloc, extract, free
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                       fmi2Integer, fmi2Real, fmi2ValueReference)
+
+from .errors import RunFailed
+
+STATUS_NAMES = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+LOGGED_CAUSALITIES = ("input", "output", "local", "calculatedParameter")
+
+
+class FmiCallFailed(RunFailed):
+    def __init__(self, component: str, function: str, status: int, time: float):
+        self.component, self.function, self.status, self.time = component, function, status, time
+        super().__init__(f"{component}: {function} returned {STATUS_NAMES.get(status, status)} "
+                         f"at t = {time:g} s")
+
+
+@dataclass
+class Variable:
+    name: str
+    type: str
+    vr: int
+    causality: str
+    unit: str | None
+    description: str
+
+
+class Slave:
+    """An instantiated FMU. ``values`` holds the last values read of every logged variable."""
+
+    def __init__(self, name: str, fmu: Path, md, unzipdir: str, log):
+        self.name = name
+        self.fmu_path = fmu
+        self.md = md
+        self.time = 0.0
+        self._log = log
+        self.variables = {v.name: Variable(v.name, v.type, v.valueReference, v.causality, v.unit,
+                                           v.description or "") for v in md.modelVariables}
+        # The master logs every Real, Integer and Boolean that is not a fixed parameter.
+        self.logged = {t: [v for v in self.variables.values() if v.type == t and v.causality in LOGGED_CAUSALITIES]
+                       for t in ("Real", "Integer", "Boolean")}
+        self.real_vr, self.real_values = _arrays(fmi2ValueReference, fmi2Real, self.logged["Real"])
+        self.int_vr, self.int_values = _arrays(fmi2ValueReference, fmi2Integer, self.logged["Integer"])
+        self.bool_vr, self.bool_values = _arrays(fmi2ValueReference, fmi2Boolean, self.logged["Boolean"])
+        self.real_index = {v.name: i for i, v in enumerate(self.logged["Real"])}
+        self.input_vr = self.input_values = None
+        self.n_inputs = 0
+
+        def logger(env, instance, status, category, message):
+            self._log(self.name, status, (message or b"").decode(errors="replace"), self.time)
+
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        try:
+            self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
+        except Exception:
+            raise RunFailed(f"{name}: fmi2Instantiate failed for {fmu}") from None
+        self.instantiated = True
+        f = self.fmu._functions
+        self._component = self.fmu.component
+        self._get_real, self._set_real = f["fmi2GetReal"], f["fmi2SetReal"]
+        self._get_int, self._get_bool = f["fmi2GetInteger"], f["fmi2GetBoolean"]
+        self._do_step = f["fmi2DoStep"]
+
+    # --- set-up -----------------------------------------------------------------------------
+    def connect_inputs(self, names: list[str]) -> None:
+        """The inputs the master writes every step, in this order, into ``input_values``."""
+        self.input_vr = (fmi2ValueReference * len(names))(*[self.variables[n].vr for n in names])
+        self.input_values = (fmi2Real * len(names))()
+        self.n_inputs = len(names)
+
+    def set_start_values(self, values: dict) -> None:
+        for name, value in values.items():
+            v = self.variables[name]
+            vr = [v.vr]
+            if v.type == "Real":
+                self.fmu.setReal(vr, [float(value)])
+            elif v.type in ("Integer", "Enumeration"):
+                self.fmu.setInteger(vr, [int(value)])
+            elif v.type == "Boolean":
+                self.fmu.setBoolean(vr, [bool(value)])
+            else:
+                self.fmu.setString(vr, [str(value)])
+
+    def parameter_values(self) -> dict[str, str]:
+        """Every parameter as the FMU reports it after initialization, as text."""
+        out = {}
+        for v in self.variables.values():
+            if v.causality not in ("parameter", "calculatedParameter"):
+                continue
+            getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
+                      "Enumeration": self.fmu.getInteger, "Boolean": self.fmu.getBoolean,
+                      "String": self.fmu.getString}[v.type]
+            value = getter([v.vr])[0]
+            out[v.name] = value.decode() if isinstance(value, bytes) else repr(value)
+        return out
+
+    def call(self, function: str, *args) -> None:
+        """An FMI call outside the hot path, with its status checked."""
+        status = self.fmu._functions[function](self._component, *args)
+        if status > 1:
+            raise FmiCallFailed(self.name, function, status, self.time)
+
+    def setup(self, start: float, stop: float) -> None:
+        self.time = start
+        self.call("fmi2SetupExperiment", 0, 0.0, start, 1, stop)
+
+    # --- hot path ---------------------------------------------------------------------------
+    def read(self) -> None:
+        c = self._component
+        if self._get_real(c, self.real_vr, len(self.real_values), self.real_values) > 1:
+            raise FmiCallFailed(self.name, "fmi2GetReal", 3, self.time)
+        if self.int_values and self._get_int(c, self.int_vr, len(self.int_values), self.int_values) > 1:
+            raise FmiCallFailed(self.name, "fmi2GetInteger", 3, self.time)
+        if self.bool_values and self._get_bool(c, self.bool_vr, len(self.bool_values), self.bool_values) > 1:
+            raise FmiCallFailed(self.name, "fmi2GetBoolean", 3, self.time)
+
+    def write_inputs(self) -> None:
+        if self.n_inputs:
+            status = self._set_real(self._component, self.input_vr, self.n_inputs, self.input_values)
+            if status > 1:
+                raise FmiCallFailed(self.name, "fmi2SetReal", status, self.time)
+
+    def step(self, t: float, h: float) -> None:
+        status = self._do_step(self._component, t, h, 1)
+        if status > 1:
+            raise FmiCallFailed(self.name, "fmi2DoStep", status, t)
+        self.time = t + h
+
+    # --- tear-down --------------------------------------------------------------------------
+    def close(self, terminate: bool) -> None:
+        if not self.instantiated:
+            return
+        self.instantiated = False
+        try:
+            if terminate:
+                self.fmu._functions["fmi2Terminate"](self._component)
+        finally:
+            self.fmu.freeInstance()
+
+
+def _arrays(vr_type, value_type, variables):
+    n = len(variables)
+    return (vr_type * n)(*[v.vr for v in variables]), (value_type * n)()
+
+
+def extract_all(paths: list[Path], workdir: Path) -> dict[Path, str]:
+    """Unzip each distinct FMU once into ``workdir``."""
+    out = {}
+    for i, p in enumerate(dict.fromkeys(paths)):
+        target = workdir / f"{i}_{p.stem}"
+        out[p] = extract(str(p), unzipdir=str(target))
+    return out
+

@@ -1,0 +1,222 @@
+"""Check a system against its FMUs' model descriptions before any FMU is instantiated.
+
+Every problem names the file, the JSON path or component.variable, and what would be valid.
+Errors stop the run; warnings (unconnected inputs, undeclared units) are reported and the run goes
+on.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from fmpy import read_model_description
+
+from .errors import Problems, nearest
+from .system import System
+
+FMU_NAMES_WE_BUILD = ("Plant", "SMC", "Allocator", "RudderAllocator", "PID", "Reference")
+_PYTHON_TYPES = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,),
+                 "Enumeration": (int,)}
+
+
+def build_hint(fmu: Path) -> str:
+    if fmu.stem in FMU_NAMES_WE_BUILD:
+        return "build it with `python build_fmus.py` (or let `orchestrator run` build it)"
+    return "check the path, which is relative to the system file"
+
+
+def read_descriptions(system: System, problems: Problems) -> dict:
+    descriptions = {}
+    seen = set()
+    for i, comp in enumerate(system.components):
+        where = f"$.components[{i}]"
+        if comp.name in seen:
+            problems.error(f"{where}.name", f"component name '{comp.name}' is used twice")
+        seen.add(comp.name)
+        if not comp.fmu.is_file():
+            problems.error(f"{where}.fmu", f"FMU not found: {comp.fmu}; {build_hint(comp.fmu)}")
+            continue
+        try:
+            md = read_model_description(str(comp.fmu), validate=False)
+        except Exception as err:  # a broken archive or XML: say which and why
+            problems.error(f"{where}.fmu", f"cannot read the model description of {comp.fmu}: {err}")
+            continue
+        if md.coSimulation is None:
+            problems.error(f"{where}.fmu", f"{comp.fmu.name} is not a co-simulation FMU")
+            continue
+        descriptions[comp.name] = md
+    return descriptions
+
+
+def variables(md) -> dict:
+    return {v.name: v for v in md.modelVariables}
+
+
+def check(system: System) -> tuple[dict, Problems]:
+    """Return the model descriptions by component and the problems found (errors raise)."""
+    problems = Problems(system.path)
+    _check_experiment(system, problems)
+    mds = read_descriptions(system, problems)
+    names = [c.name for c in system.components]
+    var_tables = {name: variables(md) for name, md in mds.items()}
+
+    def lookup(endpoint, where):
+        if endpoint.component not in names:
+            problems.error(where, f"unknown component '{endpoint.component}'{nearest(endpoint.component, names)}; "
+                                  f"components: {', '.join(names)}")
+            return None
+        table = var_tables.get(endpoint.component)
+        if table is None:
+            return None  # its FMU is missing: already reported
+        var = table.get(endpoint.variable)
+        if var is None:
+            problems.error(where, f"'{endpoint}': {endpoint.component} has no variable "
+                                  f"'{endpoint.variable}'{nearest(endpoint.variable, table)}")
+        return var
+
+    fed = {}
+    for conn in system.connections:
+        where = f"$.connections[{conn.index}]"
+        src = lookup(conn.start, where + ".from")
+        dst = lookup(conn.end, where + ".to")
+        if src is None or dst is None:
+            continue
+        if src.causality != "output":
+            problems.error(where + ".from", f"'{conn.start}' has causality {src.causality}: "
+                                            f"a connection starts at an output")
+        if dst.causality != "input":
+            problems.error(where + ".to", f"'{conn.end}' has causality {dst.causality}: "
+                                          f"a connection ends at an input")
+        if src.type != dst.type:
+            problems.error(where, f"type mismatch: '{conn.start}' is {src.type}, '{conn.end}' is {dst.type}")
+        elif src.type == "Real":
+            if src.unit and dst.unit and src.unit != dst.unit:
+                problems.error(where, f"unit mismatch: '{conn.start}' is in {src.unit}, '{conn.end}' in "
+                                      f"{dst.unit}; units are not converted: connect variables of one unit")
+            elif bool(src.unit) != bool(dst.unit):
+                problems.warning(where, f"'{conn.start}' ({src.unit or 'no unit'}) -> '{conn.end}' "
+                                        f"({dst.unit or 'no unit'}): one side declares no unit")
+        if conn.end in fed:
+            problems.error(where + ".to", f"input '{conn.end}' is fed twice (also by $.connections[{fed[conn.end]}])")
+        fed.setdefault(conn.end, conn.index)
+
+    for i, comp in enumerate(system.components):
+        table = var_tables.get(comp.name)
+        if table is None:
+            continue
+        for pname, value in comp.parameters.items():
+            _check_value(problems, f"$.components[{i}].parameters.{pname}", comp.name, table, pname, value)
+        unconnected = [v.name for v in table.values()
+                       if v.causality == "input" and all(e.end != _ep(comp.name, v.name) for e in system.connections)]
+        if unconnected:
+            problems.warning(comp.name, f"inputs not connected (they keep their start values): {', '.join(unconnected)}")
+
+    for ev in system.events:
+        where = f"$.events[{ev.index}].set"
+        var = lookup(ev.target, where)
+        if var is not None and (var.causality != "input" or var.type != "Real"):
+            problems.error(where, f"'{ev.target}' is a {var.causality} {var.type}: events set Real inputs")
+
+    if system.order is not None:
+        missing = sorted(set(names) - set(system.order))
+        unknown = [n for n in system.order if n not in names]
+        if missing or unknown or len(system.order) != len(set(system.order)):
+            problems.error("$.algorithm.order", f"the order must name every component once: "
+                                                f"missing {missing}, unknown {unknown}; components: {', '.join(names)}")
+    if system.algorithm == "gauss-seidel" and not problems.errors:
+        cycle = algebraic_loop(system, mds)
+        if cycle:
+            problems.error("$.connections", "algebraic loop through direct feedthrough under Gauss-Seidel: "
+                                            + " -> ".join(cycle) + "; break it with a component without "
+                                            "feedthrough, or use --algorithm jacobi")
+    if system.signals:
+        for k, sig in enumerate(system.signals):
+            comp, var = sig.split(".", 1)
+            if comp not in names:
+                problems.error(f"$.output.signals[{k}]", f"unknown component '{comp}'{nearest(comp, names)}")
+            elif var != "*" and comp in var_tables and var not in var_tables[comp]:
+                problems.error(f"$.output.signals[{k}]", f"{comp} has no variable '{var}'{nearest(var, var_tables[comp])}")
+    problems.raise_if_any()
+    return mds, problems
+
+
+def _ep(component, variable):
+    from .system import Endpoint
+    return Endpoint(component, variable)
+
+
+def _check_experiment(system: System, problems: Problems) -> None:
+    span = system.stop - system.start
+    if span <= 0:
+        problems.error("$.experiment", f"stop ({system.stop:g}) must be after start ({system.start:g})")
+        return
+    if system.step <= 0 or not math.isfinite(system.step):
+        problems.error("$.experiment.step", f"step {system.step!r} must be a finite number > 0")
+        return
+    n = span / system.step
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        lower = span / math.ceil(n)
+        problems.error("$.experiment.step", f"step {system.step:g} s does not divide the interval "
+                                            f"{system.start:g}..{system.stop:g} s ({n:.4f} steps); "
+                                            f"valid are steps like {lower:g} s ({math.ceil(n)} steps)")
+
+
+def _check_value(problems, where, comp, table, name, value) -> None:
+    var = table.get(name)
+    if var is None:
+        problems.error(where, f"{comp} has no variable '{name}'{nearest(name, table)}")
+        return
+    if var.causality not in ("parameter", "input"):
+        problems.error(where, f"'{comp}.{name}' has causality {var.causality}: only parameters and inputs "
+                              f"take values")
+        return
+    if var.variability == "constant":
+        problems.error(where, f"'{comp}.{name}' is a constant")
+        return
+    ok = _PYTHON_TYPES[var.type]
+    if isinstance(value, bool) and var.type != "Boolean" or not isinstance(value, ok):
+        problems.error(where, f"'{comp}.{name}' is {var.type}; {value!r} is a {type(value).__name__}")
+        return
+    if var.type == "Real":
+        if not math.isfinite(value):
+            problems.error(where, f"'{comp}.{name}' = {value!r}: valid is a finite number")
+        elif var.min is not None and value < float(var.min) or var.max is not None and value > float(var.max):
+            problems.error(where, f"'{comp}.{name}' = {value!r} is outside its range [{var.min}, {var.max}]")
+
+
+def algebraic_loop(system: System, mds: dict) -> list[str] | None:
+    """A cycle of connections and direct feedthrough (ModelStructure dependencies), or None."""
+    graph: dict[str, list[str]] = {}
+    for conn in system.connections:
+        graph.setdefault(str(conn.start), []).append(str(conn.end))
+    for comp, md in mds.items():
+        inputs = [v for v in md.modelVariables if v.causality == "input"]
+        for unknown in md.outputs:
+            deps = unknown.dependencies
+            # No dependencies attribute: the output may depend on every input (FMI 2.0).
+            sources = inputs if deps is None else [d for d in deps if d.causality == "input"]
+            for i in sources:
+                graph.setdefault(f"{comp}.{i.name}", []).append(f"{comp}.{unknown.variable.name}")
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in graph.get(node, ()):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in list(graph):
+        if node not in state:
+            found = visit(node)
+            if found:
+                return found
+    return None
