@@ -44,7 +44,8 @@ def apply_overrides(system: System, args) -> dict:
         system.component(target.component).parameters[target.variable] = value
         overrides.setdefault("set", {})[str(target)] = value
     if getattr(args, "output", None):
-        system.mcap = overrides["output"] = Path(args.output)
+        system.mcap = Path(args.output)
+        overrides["output"] = args.output
     problems.raise_if_any()
     return overrides
 
