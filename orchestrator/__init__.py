@@ -5,6 +5,7 @@
 - ``execution``  one run: instantiate, initialize, step, clean up (the one obvious path);
 - ``algorithm``  how components step (Gauss-Seidel, Jacobi) and how values move (the plan);
 - ``observers``  who records (the MCAP log, the progress bar);
+- ``manipulators`` who changes inputs over time (the system file's events);
 - ``slave``      one FMU instance behind preallocated value arrays;
 - ``mcap_tools`` reading logs back, and recovering a killed run's log;
 - ``cli``        ``python -m orchestrator``.

@@ -39,7 +39,7 @@ def stepping_order(system: System) -> list[str]:
 
 
 class Plan:
-    """The copy lists of every component, and the events that change them over time."""
+    """The copy lists of every component: which value goes to which input."""
 
     def __init__(self, system: System, slaves: dict[str, Slave]):
         self.slaves = slaves
@@ -54,7 +54,7 @@ class Plan:
             key = (ev.target.component, ev.target.variable)
             if key not in sources:  # not connected: hold its start value until the event
                 start = next(v for v in slaves[key[0]].md.modelVariables if v.name == key[1]).start
-                sources[key] = (_constant(float(start or 0.0)), 0)
+                sources[key] = (constant(float(start or 0.0)), 0)
         for (comp, var) in sources:
             inputs[comp].append(var)
         for name, slave in slaves.items():
@@ -64,19 +64,12 @@ class Plan:
                 values, i = sources[(name, var)]
                 self.transfers[name].append((values, i, j))
                 self.positions[(name, var)] = j
-        self.events = sorted(system.events, key=lambda e: e.at)
 
-    def apply_events(self, t: float) -> list:
-        """Make the events due at t take effect; return those that did."""
-        due = []
-        while self.events and self.events[0].at <= t + 1e-12:
-            ev = self.events.pop(0)
-            comp, var = ev.target.component, ev.target.variable
-            j = self.positions[(comp, var)]
-            self.transfers[comp] = [(v, i, k) for (v, i, k) in self.transfers[comp] if k != j]
-            self.transfers[comp].append((_constant(ev.value), 0, j))
-            due.append(ev)
-        return due
+    def hold(self, component: str, variable: str, value: float) -> None:
+        """From now on, the input takes ``value`` instead of its source."""
+        j = self.positions[(component, variable)]
+        self.transfers[component] = [(v, i, k) for (v, i, k) in self.transfers[component] if k != j]
+        self.transfers[component].append((constant(value), 0, j))
 
     def feed(self, name: str) -> None:
         """Copy the current source values into a component's inputs and write them."""
@@ -86,7 +79,7 @@ class Plan:
         self.slaves[name].write_inputs()
 
 
-def _constant(value: float):
+def constant(value: float):
     """A one-element array: a constant (an event's value) in a copy list."""
     arr = (fmi2Real * 1)()
     arr[0] = value

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .algorithm import ALGORITHMS, Plan, stepping_order
 from .errors import RunFailed
+from .manipulators import ScheduledEvents
 from .slave import FmiCallFailed, Slave, extract_all
 from .system import System
 
@@ -60,6 +61,7 @@ class Execution:
         self.overrides = overrides or {}
         self.slaves: dict[str, Slave] = {}
         self.algorithm = None
+        self.events = None
         self.stop_reason: StopRequested | None = None
         self._tmp = tempfile.TemporaryDirectory(prefix="orchestrator_")
 
@@ -81,6 +83,7 @@ class Execution:
         plan = Plan(system, self.slaves)
         order = stepping_order(system)
         self.algorithm = ALGORITHMS[system.algorithm](plan, order)
+        self.events = ScheduledEvents(system.events, plan)
 
     def initialize(self) -> None:
         """Parameters and start values, initialization mode, outputs along the connections."""
@@ -110,12 +113,11 @@ class Execution:
             if self.logger is not None:
                 for name, slave in self.slaves.items():
                     self.logger.parameters(name, slave.parameter_values())
-            plan, algorithm, logger, progress = self.algorithm.plan, self.algorithm, self.logger, self.progress
-            plan.apply_events(s.start)
+            algorithm, events, logger, progress = self.algorithm, self.events, self.logger, self.progress
+            events.apply(s.start)
             if logger is not None:
                 logger.stepped(s.start)
             h, t0 = s.step, s.start
-            has_events = bool(plan.events)
             for k in range(n):
                 if self.stop_reason is not None:
                     raise self.stop_reason
@@ -124,10 +126,9 @@ class Execution:
                 t_next = t0 + (k + 1) * h
                 if logger is not None:
                     logger.stepped(t_next)
-                if has_events:
-                    for ev in plan.apply_events(t_next):
+                if events:
+                    for ev in events.apply(t_next):
                         self.log("orchestrator", WARNING, f"event: {ev.target} = {ev.value!r} from t = {ev.at:g} s", t_next)
-                    has_events = bool(plan.events)
                 if progress is not None:
                     progress.stepped(k + 1)
             result = Result(n, s.stop, 0.0, True)
