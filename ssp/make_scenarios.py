@@ -7,6 +7,7 @@ shared structure is written, and a test checks that the committed files are what
 - scenarioN_rudder.json     SMC with the rudder-only allocator (the paper's "without CA")
 - scenarioN_pid.json        PID with the QP allocator (the paper's baseline)
 - scenario3_paper_gains.json  SMC-CA with the paper's lambda=50, K=3, phi=0.01
+- scenario3_refmodel.json   SMC-CA behind a reference model tuned towards the bang-bang bound
 """
 from __future__ import annotations
 
@@ -31,7 +32,12 @@ VARIANTS = {
     "_pid": ("PID (Kp=20, Ki=1.5, Kd=8) with QP control allocation", "PID.fmu", "Allocator.fmu", {}),
     "_paper_gains": ("SMC-CA with the paper's gains lambda=50, K=3 (constant), phi=0.01", "SMC.fmu",
                      "Allocator.fmu", {"lambda": 50.0, "K": 3.0, "gain_schedule": "constant", "phi": 0.01}),
+    "_refmodel": ("SMC-CA behind the third-order reference model (wn=2, rate 0.32 rad/s, "
+                  "acceleration 0.25 rad/s2), tuned towards the 6.0 s bang-bang bound", "SMC.fmu",
+                  "Allocator.fmu", {}),
 }
+# Reference-model settings of the _refmodel variant (docs/results.md: how they were chosen).
+REFERENCE_MODEL = {"use_reference_model": True, "wn": 2.0, "rate_max": 0.32, "accel_max": 0.25}
 
 CONNECTIONS = [
     ("reference.psi_d", "controller.psi_d"),
@@ -58,7 +64,8 @@ def system(n: int, variant: str) -> dict:
         "description": f"Scenario {n} ({what}); {label}.",
         "components": [
             {"name": "reference", "fmu": "../fmus/Reference.fmu",
-             "parameters": {"heading_table_deg": table, "speed_table": SPEED}},
+             "parameters": {"heading_table_deg": table, "speed_table": SPEED,
+                            **(REFERENCE_MODEL if variant == "_refmodel" else {})}},
             {"name": "controller", "fmu": f"../fmus/{controller}", "parameters": gains},
             {"name": "allocator", "fmu": f"../fmus/{allocator}", "parameters": {}},
             {"name": "plant", "fmu": "../fmus/Plant.fmu", "parameters": {"psi0": 0.0, "U0": 0.4}},
@@ -75,7 +82,8 @@ def files() -> dict[str, str]:
     for n in SCENARIOS:
         for variant in ("", "_rudder", "_pid"):
             out[f"scenario{n}{variant}.json"] = json.dumps(system(n, variant), indent=2) + "\n"
-    out["scenario3_paper_gains.json"] = json.dumps(system(3, "_paper_gains"), indent=2) + "\n"
+    for variant in ("_paper_gains", "_refmodel"):
+        out[f"scenario3{variant}.json"] = json.dumps(system(3, variant), indent=2) + "\n"
     return out
 
 

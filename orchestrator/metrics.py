@@ -1,0 +1,263 @@
+"""Performance metrics of a heading run (physics.md's definitions), from the MCAP log alone.
+
+The functions on arrays are plain and tested on signals with known answers; ``run_metrics`` reads
+a log and applies them over one time window, the same window for every controller.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+DEG = 180.0 / math.pi
+SATURATION_FRACTION = 0.98  # |u| >= 98 % of the limit counts as saturated
+
+
+def wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def integral(t, y) -> float:
+    """Trapezoidal integral of y(t)."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+
+
+def settling_time(t, y, final: float, band: float) -> float:
+    """Smallest T (from t[0]) with |y - final| <= band for all later samples; inf if never."""
+    t, y = np.asarray(t), np.asarray(y)
+    outside = np.nonzero(np.abs(y - final) > band)[0]
+    if len(outside) == 0:
+        return 0.0
+    last = outside[-1]
+    if last == len(t) - 1:
+        return math.inf
+    # The crossing between the last sample outside and the first inside, by linear interpolation.
+    y0, y1 = abs(y[last] - final) - band, abs(y[last + 1] - final) - band
+    frac = y0 / (y0 - y1) if y0 != y1 else 1.0
+    return float(t[last] + frac * (t[last + 1] - t[last]) - t[0])
+
+
+def overshoot(y, initial: float, final: float) -> float:
+    """Peak excursion past the final value, in % of the step |final - initial|."""
+    step = final - initial
+    if step == 0:
+        return 0.0
+    past = np.sign(step) * (np.asarray(y) - final)
+    return float(max(0.0, np.max(past)) / abs(step) * 100.0)
+
+
+def rise_time(t, y, initial: float, final: float, low: float = 0.1, high: float = 0.9) -> float:
+    """Time from 10 % to 90 % of the step (first crossings, interpolated)."""
+    t = np.asarray(t)
+    progress = (np.asarray(y) - initial) / (final - initial) if final != initial else np.ones(len(t))
+
+    def first_crossing(level):
+        k = np.nonzero(progress >= level)[0]
+        if len(k) == 0:
+            return math.inf
+        k = k[0]
+        if k == 0:
+            return float(t[0])
+        p0, p1 = progress[k - 1], progress[k]
+        return float(t[k - 1] + (level - p0) / (p1 - p0) * (t[k] - t[k - 1]))
+
+    return first_crossing(high) - first_crossing(low)
+
+
+def error_integrals(t, e) -> dict[str, float]:
+    """IAE (rad.s), ISE (rad2.s), ITAE (rad.s2, time from the window start)."""
+    t, e = np.asarray(t), np.asarray(e)
+    tau = t - t[0]
+    return {"IAE": integral(t, np.abs(e)), "ISE": integral(t, e * e), "ITAE": integral(t, tau * np.abs(e))}
+
+
+def total_variation(u, limit: float) -> float:
+    """Sum of |changes| of a command, in multiples of its limit."""
+    return float(np.sum(np.abs(np.diff(np.asarray(u)))) / limit)
+
+
+def fraction(mask) -> float:
+    mask = np.asarray(mask)
+    return float(np.count_nonzero(mask) / len(mask)) if len(mask) else 0.0
+
+
+@dataclass
+class Metrics:
+    name: str
+    controller: str
+    window: tuple[float, float]
+    step_deg: float
+    settling_1deg_s: float
+    settling_2pct_s: float
+    overshoot_pct: float
+    rise_time_s: float
+    IAE: float
+    ISE: float
+    ITAE: float
+    steady_mean_deg: float
+    steady_p2p_deg: float
+    effort_tau2: float
+    effort_rudder: float
+    effort_bow: float
+    tv_rudder: float
+    tv_bow: float
+    sat_rudder: float
+    sat_bow: float
+    rate_sat_rudder: float
+    rate_sat_bow: float
+    both_saturated: float
+    both_commands_saturated: float
+    allocation_error: float
+    bow_share_before: float
+    bow_share_after: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def controller_label(meta: dict) -> str:
+    """A legend label from the log's metadata: which controller through which allocator."""
+    name = meta.get("run", {}).get("name", "")
+    ctrl = meta.get("fmu/controller", {}).get("modelName", "?")
+    alloc = meta.get("fmu/allocator", {}).get("modelName", "?")
+    label = {("SMC", "Allocator"): "SMC-CA", ("SMC", "RudderAllocator"): "SMC rudder-only",
+             ("PID", "Allocator"): "PID-CA", ("PID", "RudderAllocator"): "PID rudder-only"}.get((ctrl, alloc),
+                                                                                               f"{ctrl}+{alloc}")
+    if "paper_gains" in name:
+        label += " (paper gains)"
+    if "refmodel" in name:
+        label += " + reference model"
+    return label
+
+
+def bow_share(t, rudder_moment, bow_moment, mask) -> float:
+    """Share of the bow thruster in the actuator moment magnitude over the masked samples."""
+    t = np.asarray(t)[mask]
+    if len(t) < 2:
+        return math.nan
+    bow = integral(t, np.abs(np.asarray(bow_moment)[mask]))
+    rud = integral(t, np.abs(np.asarray(rudder_moment)[mask]))
+    return bow / (bow + rud) if bow + rud > 0 else math.nan
+
+
+def compute(data: dict, meta: dict, window: tuple[float, float] | None = None) -> Metrics:
+    """All metrics of one run over ``window`` (s), from its channels and metadata."""
+    plant, ref, alloc = data["/plant"], data["/reference"], data["/allocator"]
+    t = np.asarray(plant["t"])
+    a, b = window or (float(t[0]), float(t[-1]))
+    # [a, b): a reference step at b belongs to the next window; the run's last sample is kept.
+    w = (t >= a - 1e-9) & ((t < b - 1e-9) | (b >= t[-1] - 1e-9))
+    tw = t[w]
+    psi, psi_d = np.asarray(plant["psi"])[w], np.asarray(ref["psi_d"])[w]
+    e = wrap(psi - psi_d)
+    p = {k: float(v) for k, v in meta.get("parameters/plant", {}).items() if _is_number(v)}
+    delta_max, bow_max = p.get("delta_max", math.radians(30)), p.get("u_bow_max", 1.0)
+    delta_rate, bow_rate = p.get("delta_rate_max", math.radians(60)), p.get("u_bow_rate_max", 2.0)
+    period = p.get("T_d", 8.0)
+    final = psi_d[-1]
+    initial = psi[0]
+    step = final - initial
+    h = float(np.median(np.diff(tw))) if len(tw) > 1 else 0.0
+
+    # Steady state: the last two whole disturbance periods of the window.
+    steady = tw >= tw[-1] - 2 * period
+    delta, u_bow = np.asarray(plant["delta"])[w], np.asarray(plant["u_bow"])[w]
+    delta_cmd, bow_cmd = np.asarray(alloc["delta_cmd"])[w], np.asarray(alloc["u_bow_cmd"])[w]
+    rud_m = np.asarray(plant["b_rudder"])[w] * delta
+    bow_m = np.asarray(plant["b_bow"])[w] * u_bow
+    sat_r = np.abs(delta) >= SATURATION_FRACTION * delta_max
+    sat_b = np.abs(u_bow) >= SATURATION_FRACTION * bow_max
+    tau_c = np.asarray(alloc["tau_c"])[w]
+    speed_change = _speed_change(ref, t)
+    ints = error_integrals(tw, e)
+    return Metrics(
+        name=meta.get("run", {}).get("name", ""), controller=controller_label(meta), window=(a, b),
+        step_deg=step * DEG,
+        settling_1deg_s=settling_time(tw, psi, final, math.radians(1.0)),
+        settling_2pct_s=settling_time(tw, psi, final, 0.02 * abs(step)) if step else math.nan,
+        overshoot_pct=overshoot(psi, initial, final), rise_time_s=rise_time(tw, psi, initial, final) if step else math.nan,
+        IAE=ints["IAE"], ISE=ints["ISE"], ITAE=ints["ITAE"],
+        steady_mean_deg=float(np.mean(e[steady]) * DEG), steady_p2p_deg=float(np.ptp(e[steady]) * DEG),
+        effort_tau2=integral(tw, np.asarray(plant["tau_act"])[w] ** 2),
+        effort_rudder=integral(tw, (delta / delta_max) ** 2), effort_bow=integral(tw, (u_bow / bow_max) ** 2),
+        tv_rudder=total_variation(delta_cmd, delta_max), tv_bow=total_variation(bow_cmd, bow_max),
+        sat_rudder=fraction(sat_r), sat_bow=fraction(sat_b),
+        rate_sat_rudder=fraction(np.abs(np.diff(delta)) >= SATURATION_FRACTION * delta_rate * h),
+        rate_sat_bow=fraction(np.abs(np.diff(u_bow)) >= SATURATION_FRACTION * bow_rate * h),
+        both_saturated=fraction(sat_r & sat_b),
+        both_commands_saturated=fraction((np.abs(delta_cmd) >= SATURATION_FRACTION * delta_max)
+                                         & (np.abs(bow_cmd) >= SATURATION_FRACTION * bow_max)),
+        allocation_error=(integral(tw, np.abs(np.asarray(alloc["residual"])[w])) / integral(tw, np.abs(tau_c))
+                          if np.any(tau_c) else 0.0),
+        bow_share_before=bow_share(tw, rud_m, bow_m, tw < speed_change),
+        bow_share_after=bow_share(tw, rud_m, bow_m, tw >= speed_change),
+    )
+
+
+def _speed_change(ref, t) -> float:
+    u = np.asarray(ref["U_cmd"])
+    k = np.nonzero(np.abs(np.diff(u)) > 1e-12)[0]
+    return float(ref["t"][k[0] + 1]) if len(k) else math.inf
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def run_metrics(path: Path, window: tuple[float, float] | None = None) -> Metrics:
+    from .mcap_tools import metadata, read_channels
+    return compute(read_channels(path), metadata(path), window)
+
+
+def parse_window(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--window {text!r}: expected START:END in seconds, e.g. 30:80") from None
+    if not b > a:
+        raise ValueError(f"--window {text!r}: END must be after START")
+    return a, b
+
+
+ROWS = [  # (field, heading, format)
+    ("settling_1deg_s", "settling 1° (s)", "{:.2f}"), ("settling_2pct_s", "settling 2 % (s)", "{:.2f}"),
+    ("overshoot_pct", "overshoot (%)", "{:.1f}"), ("rise_time_s", "rise 10-90 % (s)", "{:.2f}"),
+    ("IAE", "IAE (rad·s)", "{:.3f}"), ("ISE", "ISE (rad²·s)", "{:.4f}"), ("ITAE", "ITAE (rad·s²)", "{:.2f}"),
+    ("steady_mean_deg", "steady mean e (°)", "{:+.3f}"), ("steady_p2p_deg", "steady ripple p-p (°)", "{:.2f}"),
+    ("effort_tau2", "∫τ² (N²m²s)", "{:.1f}"), ("tv_rudder", "TV rudder cmd (×δmax)", "{:.1f}"),
+    ("tv_bow", "TV bow cmd (×max)", "{:.1f}"), ("sat_rudder", "rudder saturated", "{:.0%}"),
+    ("sat_bow", "bow saturated", "{:.0%}"), ("both_saturated", "both saturated", "{:.1%}"),
+    ("both_commands_saturated", "both commands saturated", "{:.1%}"),
+    ("rate_sat_rudder", "rudder rate-limited", "{:.1%}"), ("allocation_error", "allocation error", "{:.1%}"),
+    ("bow_share_before", "bow share < 40 s", "{:.0%}"), ("bow_share_after", "bow share ≥ 40 s", "{:.0%}"),
+]
+
+
+def fmt(value, pattern: str) -> str:
+    if isinstance(value, float) and not math.isfinite(value):
+        return "never" if value > 0 else "–"
+    return pattern.format(value)
+
+
+STEP_RESPONSE = {"settling_1deg_s", "settling_2pct_s", "overshoot_pct", "rise_time_s",
+                 "steady_mean_deg", "steady_p2p_deg"}
+
+
+def table(metrics: list[Metrics], step_response: bool = True) -> str:
+    """A markdown table: one column per run. Without ``step_response``, only the rows that mean
+    something over a window holding several steps (errors, effort, saturation, allocation)."""
+    head = "| metric | " + " | ".join(m.controller for m in metrics) + " |"
+    rule = "| --- |" + " ---: |" * len(metrics)
+    lines = [head, rule]
+    for key, label, pattern in ROWS:
+        if not step_response and key in STEP_RESPONSE:
+            continue
+        lines.append(f"| {label} | " + " | ".join(fmt(getattr(m, key), pattern) for m in metrics) + " |")
+    return "\n".join(lines)

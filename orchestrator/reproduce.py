@@ -1,0 +1,147 @@
+"""``python -m orchestrator reproduce``: every scenario with every controller, the figures, the
+metrics tables and the paper's claims checked against the runs.
+
+The runs go two at a time in their own processes (pythonfmu FMUs share one interpreter per
+process; two cores, two processes).
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+from .metrics import Metrics, fmt, run_metrics, table
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO_FILES = [f"scenario{n}{v}" for n in (1, 2, 3) for v in ("", "_rudder", "_pid")] + \
+                 ["scenario3_paper_gains", "scenario3_refmodel"]
+WINDOWS = {"scenario1": (0.0, 80.0), "scenario2": (0.0, 80.0), "scenario3": (30.0, 80.0)}
+S2_STEPS = [(5.0, 20.0), (20.0, 35.0), (35.0, 50.0), (50.0, 65.0), (65.0, 80.0)]
+BANG_BANG_S3 = 6.0  # 2 sqrt(m33 * 90 deg / tau_max(0.4 m/s)), physics.md
+
+
+def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs: int = 2) -> dict[str, Path]:
+    import build_fmus
+
+    build_fmus.build(ROOT / "fmus", quiet=True)  # once, before the runs start in parallel
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    logs = {name: runs_dir / f"{name}.mcap" for name in SCENARIO_FILES}
+
+    def one(name):
+        cmd = [sys.executable, "-m", "orchestrator", "run", str(ssp_dir / f"{name}.json"), "-o", str(logs[name]),
+               "-q", "--no-build"]
+        r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+        if r.returncode != 0:
+            raise RuntimeError(f"{name}: run failed ({r.returncode}): {r.stderr.strip()}")
+        return name
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(logs), desc="reproduce", unit="run", file=sys.stderr)
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        for future in as_completed([pool.submit(one, n) for n in logs]):
+            future.result()
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    return logs
+
+
+def claims(m: dict[str, Metrics], logs: dict[str, Path]) -> list[tuple[str, str, str, bool]]:
+    """(claim, what the paper says, what the runs give, reproduced?)."""
+    from .mcap_tools import read_channels
+    import numpy as np
+
+    out = []
+    s1, s1p = m["scenario1"], m["scenario1_pid"]
+    out.append(("S1: SMC-CA settles within 1° in about 5 s", "≈ 5 s",
+                f"{s1.settling_1deg_s:.2f} s", s1.settling_1deg_s <= 5.5))
+    out.append(("S1: SMC-CA has no steady error and no overshoot", "zero steady error",
+                f"mean {s1.steady_mean_deg:+.3f}°, overshoot {s1.overshoot_pct:.1f} %",
+                abs(s1.steady_mean_deg) < 0.1 and s1.overshoot_pct <= 2.0))
+    out.append(("S1: PID oscillates about ±4°", "±4°, not decaying",
+                f"{s1p.steady_p2p_deg:.1f}° peak to peak (±{s1p.steady_p2p_deg / 2:.1f}°)", s1p.steady_p2p_deg >= 3.0))
+    b_low = run_metrics(logs["scenario1"], (10.0, 40.0)).bow_share_before
+    b_high = run_metrics(logs["scenario1"], (50.0, 80.0)).bow_share_after
+    out.append(("S1: bow thruster dominant at 0.4 m/s, near zero after the speed doubles", "dominant / ≈ 0",
+                f"{b_low:.0%} of the moment at 10-40 s, {b_high:.0%} at 50-80 s", b_low >= 0.9 and b_high <= 0.1))
+    steps = [run_metrics(logs["scenario2"], w).overshoot_pct for w in S2_STEPS]
+    out.append(("S2: SMC-CA tracks each step without overshoot", "no overshoot",
+                f"overshoot {', '.join(f'{x:.1f}' for x in steps)} % (disturbance ripple ≈ 5 % of 10°)",
+                max(steps) <= 8.0))
+    r2 = m["scenario2_rudder"]
+    out.append(("S2: rudder-only SMC pins the rudder at its limit", "at ±30° repeatedly",
+                f"rudder saturated {r2.sat_rudder:.0%} of the time", r2.sat_rudder >= 0.2))
+    p = {k: np.asarray(v) for k, v in read_channels(logs["scenario3"], ["/plant"])["/plant"].items()}
+    turn = (p["t"] >= 30.0) & (p["t"] <= 33.0)
+    together = turn & (p["delta"] <= math.radians(-29.0)) & (p["u_bow"] <= -0.9)
+    out.append(("S3: rudder and bow thruster saturate together at the turn", "−30° and −1 together",
+                f"δ ≤ −29° and u_bow ≤ −0.9 together for {np.count_nonzero(together) * 0.01:.2f} s "
+                f"(commands at both limits {m['scenario3'].both_commands_saturated * window_length('scenario3'):.2f} s)",
+                bool(np.any(together))))
+    s3, s3r = m["scenario3"], m["scenario3_rudder"]
+    out.append(("S3: SMC-CA settles in about 8 s after the 90° step", "≈ 8 s",
+                f"{s3.settling_1deg_s:.2f} s (1° band)", s3.settling_1deg_s <= 8.5))
+    out.append(("S3: allocation is faster than the rudder alone", "faster",
+                f"rudder-only {s3r.settling_1deg_s:.2f} s = {s3r.settling_1deg_s / s3.settling_1deg_s:.2f} × SMC-CA",
+                s3r.settling_1deg_s >= 1.3 * s3.settling_1deg_s))
+    pg = m["scenario3_paper_gains"]
+    out.append(("The paper's gains λ=50, K=3, φ=0.01 give these results", "as above",
+                ("S3 never settles" if math.isinf(pg.settling_1deg_s) else f"S3 settles in {pg.settling_1deg_s:.1f} s")
+                + f"; mean error over the last 16 s {pg.steady_mean_deg:+.1f}°",
+                pg.settling_1deg_s <= 10.0))
+    return out
+
+
+def reproduce(out: Path, progress: bool = True) -> Path:
+    out = Path(out)
+    logs = run_all(out, progress=progress)
+    m = {name: run_metrics(path, WINDOWS[name.split("_")[0]]) for name, path in logs.items()}
+    from .plotting import plot
+    # The paper's gains limit-cycle over the whole run: their own figures, beside SMC-CA.
+    figures = plot([logs[n] for n in SCENARIO_FILES if "paper_gains" not in n], out / "figures")
+    figures += plot([logs["scenario3"], logs["scenario3_paper_gains"]], out / "figures", group="scenario3_paper_gains")
+
+    lines = ["# Reproduction of the paper's comparison", "",
+             "Generated by `python -m orchestrator reproduce`; every number is read from the MCAP logs in "
+             "`runs/`. Windows: scenario 1 and 2 the whole run, scenario 3 from the turn at 30 s.", ""]
+    for scenario in ("scenario1", "scenario2", "scenario3"):
+        names = [n for n in SCENARIO_FILES if n.split("_")[0] == scenario]
+        a, b = WINDOWS[scenario]
+        several_steps = scenario == "scenario2"  # its step responses are in the step-by-step table
+        lines += [f"## {scenario.capitalize()} (window {a:g}-{b:g} s)", "",
+                  table([m[n] for n in names], step_response=not several_steps), ""]
+    lines += ["## Scenario 2, step by step (SMC-CA / rudder-only / PID-CA)", "",
+              "| step window | settling 1° (s) | overshoot (%) | rudder saturated |", "| --- | ---: | ---: | ---: |"]
+    for w in S2_STEPS:
+        row = [run_metrics(logs[n], w) for n in ("scenario2", "scenario2_rudder", "scenario2_pid")]
+        lines.append(f"| {w[0]:g}-{w[1]:g} s | " + " / ".join(fmt(r.settling_1deg_s, "{:.2f}") for r in row) + " | "
+                     + " / ".join(f"{r.overshoot_pct:.1f}" for r in row) + " | "
+                     + " / ".join(f"{r.sat_rudder:.0%}" for r in row) + " |")
+    rm = m["scenario3_refmodel"]
+    lines += ["", "## The paper's claims", "", "| claim | paper | these runs | reproduced |", "| --- | --- | --- | --- |"]
+    for claim, paper, ours, ok in claims(m, logs):
+        lines.append(f"| {claim} | {paper} | {ours} | {'yes' if ok else '**no**'} |")
+    lines += ["", "## Beyond the paper: scenario 3 towards the bang-bang bound", "",
+              f"Bang-bang bound (no damping, full authority 8.65 N·m at 0.4 m/s): {BANG_BANG_S3:.1f} s. "
+              f"SMC-CA: {s3_fmt(m['scenario3'])}; SMC-CA + reference model: {s3_fmt(rm)}.", ""]
+    lines += ["## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures] + [""]
+    (out / "summary.md").write_text("\n".join(lines))
+    (out / "metrics.json").write_text(json.dumps({n: x.as_dict() for n, x in m.items()}, indent=1, default=str))
+    return out / "summary.md"
+
+
+def window_length(scenario: str) -> float:
+    a, b = WINDOWS[scenario]
+    return b - a
+
+
+def s3_fmt(x: Metrics) -> str:
+    return (f"settles in {fmt(x.settling_1deg_s, '{:.2f}')} s, overshoot {x.overshoot_pct:.1f} %, "
+            f"rudder TV {x.tv_rudder:.1f}, bow TV {x.tv_bow:.1f}")
