@@ -220,6 +220,36 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_export_ssp(args) -> int:
+    from .ssp import export_ssp
+
+    try:
+        system, mds, problems, _ = load_and_check(args.file, build=True, quiet=True)
+        out = export_ssp(system, mds, Path(args.output))
+    except InvalidSystem as err:
+        _print_problems(err.problems)
+        return EXIT_INVALID
+    print(f"wrote {out}: {len(system.components)} components, {len(system.connections)} connections, "
+          f"step {system.step:g} s")
+    return 0
+
+
+def cmd_export_container(args) -> int:
+    from .container import export_container
+
+    try:
+        system, mds, problems, _ = load_and_check(args.file, build=True, quiet=True)
+        out = export_container(system, mds, Path(args.output))
+    except InvalidSystem as err:
+        _print_problems(err.problems)
+        return EXIT_INVALID
+    except RuntimeError as err:
+        print(f"failed: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"wrote {out}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m orchestrator",
                                 description="Co-simulation of the AUV heading loop: FMUs connected by a "
@@ -266,6 +296,16 @@ def parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")
     rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR")
     rep.set_defaults(func=cmd_reproduce)
+
+    ssp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive (runs in libcosim)")
+    ssp.add_argument("file")
+    ssp.add_argument("-o", "--output", required=True, metavar="SYSTEM.ssp")
+    ssp.set_defaults(func=cmd_export_ssp)
+
+    con = sub.add_parser("export-container", help="the whole loop as one FMU (fmu-manipulation-toolbox)")
+    con.add_argument("file")
+    con.add_argument("-o", "--output", required=True, metavar="LOOP.fmu")
+    con.set_defaults(func=cmd_export_container)
     return p
 
 

@@ -106,14 +106,17 @@ def load(path: str | Path) -> System:
     """Read and schema-check a system file; raise ``Problems`` listing every error found."""
     path = Path(path)
     problems = Problems(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        problems.error("$", f"cannot read the file: {err.strerror}")
+    if not path.is_file():
+        problems.error("$", "cannot read the file: no such file")
         problems.raise_if_any()
     if path.suffix.lower() in (".ssp", ".ssd"):
         from .ssp import load_ssp  # SSP 1.0 archives and descriptions
         return load_ssp(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        problems.error("$", f"cannot read the file: {err}")
+        problems.raise_if_any()
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as err:
