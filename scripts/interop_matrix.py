@@ -1,0 +1,156 @@
+"""Generate the interop matrix of docs/interop.md from real runs: every FMU and exported system
+through every third-party tool available here.
+
+    python scripts/interop_matrix.py [-o docs/interop-matrix.md]
+
+Each cell is the outcome of a check this script ran just now; nothing is typed by hand.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import traceback
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import build_fmus  # noqa: E402
+from orchestrator.cli import main as orchestrator  # noqa: E402
+from orchestrator.interop import in_subprocess  # noqa: E402
+from orchestrator.mcap_tools import read_channels  # noqa: E402
+
+SCENARIO3 = ROOT / "ssp" / "scenario3.json"
+
+
+def check(fn) -> str:
+    try:
+        note = fn()
+        return "pass" + (f" ({note})" if note else "")
+    except Exception as err:  # a failed check is a result, not a crash of the matrix
+        return f"**FAIL**: {type(err).__name__}: {str(err).splitlines()[0][:120] if str(err) else ''}"
+
+
+def fmpy_validate(fmu: Path):
+    from fmpy.validation import validate_fmu
+    problems = validate_fmu(str(fmu))
+    assert not problems, "; ".join(problems)
+
+
+def fmutool_check(fmu: Path):
+    exe = Path(sys.executable).with_name("fmutool")
+    r = subprocess.run([str(exe if exe.exists() else shutil.which("fmutool")), "-input", str(fmu), "-check"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "No semantic error" in r.stdout + r.stderr, (r.stdout + r.stderr)[-300:]
+
+
+def fmpy_simulate(fmu: Path, stop: float = 1.0):
+    from fmpy import simulate_fmu
+    result = simulate_fmu(str(fmu), stop_time=stop, step_size=0.01)
+    for name in result.dtype.names:
+        assert np.all(np.isfinite(result[name].astype(float))), name
+    return f"{len(result)} samples"
+
+
+def libcosim_alone(fmu: Path, tmp: Path, stop: float = 1.0, psi_expected=None):
+    series, report = in_subprocess(["fmu", str(fmu), "--stop", str(stop), "--step", "0.01"], tmp / f"{fmu.stem}.npz")
+    assert all(np.all(np.isfinite(v)) for v in series.values())
+    if psi_expected is None:
+        return f"{report['samples']} steps"
+    err = np.max(np.abs(series["psi"] - psi_expected[:len(series["psi"])]))
+    assert err < 1e-9, f"max |psi - psi_jacobi| = {err:.2e} rad"
+    return f"{report['samples']} steps, matches the Jacobi run to {err:.1e} rad"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("-o", "--output", type=Path, default=ROOT / "docs" / "interop-matrix.md")
+    args = p.parse_args(argv)
+    build_fmus.build(ROOT / "fmus", quiet=True)
+    fmus = [ROOT / "fmus" / f"{n}.fmu" for n in build_fmus.FMU_NAMES]
+    tmp = Path(tempfile.mkdtemp(prefix="interop_matrix_"))
+    try:
+        ssp, container, jacobi = tmp / "scenario3.ssp", tmp / "scenario3_loop.fmu", tmp / "jacobi.mcap"
+        assert orchestrator(["export-ssp", str(SCENARIO3), "-o", str(ssp)]) == 0
+        assert orchestrator(["export-container", str(SCENARIO3), "-o", str(container)]) == 0
+        assert orchestrator(["run", str(SCENARIO3), "-o", str(jacobi), "--algorithm", "jacobi", "-q"]) == 0
+        psi_jacobi = np.asarray(read_channels(jacobi, ["/plant"])["/plant"]["psi"])
+
+        rows = []
+        for fmu in fmus + [container]:
+            label = f"`{fmu.name}`" if fmu != container else "`scenario3` container FMU"
+            rows.append([label, check(lambda: fmpy_validate(fmu)), check(lambda: fmutool_check(fmu)),
+                         check(lambda: fmpy_simulate(fmu, 80.0 if fmu == container else 1.0)),
+                         check(lambda: libcosim_alone(fmu, tmp)) if fmu != container else
+                         check(lambda: libcosim_alone(fmu, tmp, 80.0, psi_jacobi))])
+
+        def ssd_valid():
+            from fmpy.ssp.ssd import read_ssd
+            read_ssd(str(ssp), validate=True)
+
+        def libcosim_system():
+            series, report = in_subprocess(["system", str(ssp), "--stop", "80", "--step", "0.01", "--var",
+                                            "plant.psi"], tmp / "system.npz")
+            err = np.max(np.abs(series["plant.psi"] - psi_jacobi[:len(series["plant.psi"])]))
+            assert err < 1e-9, f"max |psi - psi_jacobi| = {err:.2e} rad"
+            return f"matches the Jacobi run to {err:.1e} rad, {report['wall_s']:.2f} s for 80 s"
+
+        def container_matches():
+            from fmpy import simulate_fmu
+            r = simulate_fmu(str(container), stop_time=80.0, step_size=0.01, output_interval=0.01, output=["psi"])
+            n = min(len(r), len(psi_jacobi))
+            err = np.max(np.abs(r["psi"][:n] - psi_jacobi[:n]))
+            assert err < 1e-9, f"max |psi - psi_jacobi| = {err:.2e} rad"
+            return f"matches the Jacobi run to {err:.1e} rad"
+
+        def ssp_round_trip():
+            out = tmp / "from_ssp.mcap"
+            assert orchestrator(["run", str(ssp), "-o", str(out), "-q"]) == 0
+
+        system_rows = [
+            ["SSP 1.0 XSD (`fmpy.ssp.ssd.read_ssd(validate=True)`)", check(ssd_valid)],
+            ["libcosim runs the exported `scenario3.ssp`", check(libcosim_system)],
+            ["container FMU in `fmpy.simulate_fmu` against the orchestrator", check(container_matches)],
+            ["`orchestrator run` on the exported `.ssp`", check(ssp_round_trip)],
+            ["OMSimulator", "not tried: its PyPI package downloads binaries while installing, which this "
+                            "machine cannot; see docs/interop.md"],
+        ]
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    versions = ", ".join(f"{p} {version(p)}" for p in ("fmpy", "fmu-manipulation-toolbox", "libcosimpy", "pythonfmu"))
+    lines = [
+        "# Interop matrix",
+        "",
+        f"Generated by `python scripts/interop_matrix.py` on {datetime.date.today()} "
+        f"({platform.system()} {platform.machine()}, Python {platform.python_version()}; {versions}).",
+        "",
+        "| FMU | fmpy `validate_fmu` | `fmutool -check` | fmpy `simulate_fmu` | libcosim, alone |",
+        "| --- | --- | --- | --- | --- |",
+        *["| " + " | ".join(r) + " |" for r in rows],
+        "",
+        "| exported system | result |",
+        "| --- | --- |",
+        *["| " + " | ".join(r) + " |" for r in system_rows],
+        "",
+    ]
+    args.output.write_text("\n".join(lines))
+    print(f"wrote {args.output}")
+    failed = sum("FAIL" in cell for row in rows + system_rows for cell in row)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except Exception:
+        traceback.print_exc()
+        sys.exit(1)
