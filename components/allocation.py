@@ -47,14 +47,15 @@ class Allocation:
     upper: tuple[float, float]
 
 
-def effectiveness_normalised(model: VehicleModel, U: float) -> np.ndarray:
-    return np.array([model.b_rudder(U) * model.delta_max, model.b_bow(U) * model.u_bow_max])
+def effectiveness_normalised(model: VehicleModel, U: float) -> tuple[float, float]:
+    """B_n(U): the moment of each actuator at full deflection (N.m)."""
+    return model.b_rudder(U) * model.delta_max, model.b_bow(U) * model.u_bow_max
 
 
-def feasible_box(x_prev: np.ndarray, dx_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def feasible_interval(x_prev: float, dx_max: float) -> tuple[float, float]:
     """Amplitude box [-1, 1] intersected with the rate box around x_prev; never empty."""
-    x_prev = np.clip(x_prev, -1.0, 1.0)
-    return np.maximum(-1.0, x_prev - dx_max), np.minimum(1.0, x_prev + dx_max)
+    x_prev = clip(x_prev, -1.0, 1.0)
+    return max(-1.0, x_prev - dx_max), min(1.0, x_prev + dx_max)
 
 
 class QPAllocator:
@@ -65,10 +66,10 @@ class QPAllocator:
         self.p = params or AllocatorParameters()
         self.p.validate()
         m = self.p.model
-        self.u_max = np.array([m.delta_max, m.u_bow_max])
-        self.rate_max = np.array([m.delta_rate_max, m.u_bow_rate_max])
-        self.x_prev = np.array([delta0, u_bow0]) / self.u_max
-        self.Q = np.diag([self.p.Q_rudder, self.p.Q_bow])
+        self.x_prev = (delta0 / m.delta_max, u_bow0 / m.u_bow_max)
+        # P is made once and filled in place (piqp wants it Fortran-ordered). c and the bounds are
+        # new arrays at every step: reusing them in place corrupted the heap now and then (piqp
+        # 0.7 appears to keep a reference to them between calls).
         self._P = np.asfortranarray(np.eye(2))
         self.solver = piqp.DenseSolver()
         self.solver.settings.verbose = False
@@ -76,33 +77,40 @@ class QPAllocator:
         # off along the flat direction. At 1e-12 x agrees with exact enumeration to ~1e-6.
         for name in ("eps_abs", "eps_rel", "eps_duality_gap_abs", "eps_duality_gap_rel"):
             setattr(self.solver.settings, name, 1e-12)
-        self._piqp = piqp
         self._set_up = False
 
-    def qp_matrices(self, tau_c: float, U: float) -> tuple[np.ndarray, np.ndarray]:
+    def qp_matrices(self, tau_c: float, b: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         """H = 2 (B'WB + Q), f = -2 B'W tau_c, in normalised commands."""
-        B = effectiveness_normalised(self.p.model, U)
-        P = self._P
-        P[:, :] = 2.0 * self.p.W * np.outer(B, B) + 2.0 * self.Q
-        return P, -2.0 * self.p.W * tau_c * B
+        W, P = self.p.W, self._P
+        P[0, 0] = 2.0 * (W * b[0] * b[0] + self.p.Q_rudder)
+        P[1, 1] = 2.0 * (W * b[1] * b[1] + self.p.Q_bow)
+        P[0, 1] = P[1, 0] = 2.0 * W * b[0] * b[1]
+        return P, np.array((-2.0 * W * tau_c * b[0], -2.0 * W * tau_c * b[1]))
 
-    def allocate(self, tau_c: float, U: float, h: float) -> Allocation:
-        lower, upper = feasible_box(self.x_prev, self.rate_max * h / self.u_max)
-        P, c = self.qp_matrices(tau_c, U)
+    def solve_qp(self, P, c, lower, upper):
+        """piqp on the prepared arrays: (x, status, iterations)."""
         if not self._set_up:
             self.solver.setup(P=P, c=c, x_l=lower, x_u=upper)
             self._set_up = True
         else:
             self.solver.update(P=P, c=c, x_l=lower, x_u=upper)
         status = self.solver.solve()
-        x = np.clip(np.asarray(self.solver.result.x), lower, upper)
-        info = self.solver.result.info
-        self.x_prev = x
-        B = effectiveness_normalised(self.p.model, U)
-        tau_alloc = float(B @ x)
-        u = x * self.u_max
-        return Allocation(float(u[0]), float(u[1]), tau_alloc, tau_c - tau_alloc,
-                          int(status.value), int(info.iter), tuple(lower), tuple(upper))
+        result = self.solver.result
+        return result.x, int(status.value), int(result.info.iter)
+
+    def allocate(self, tau_c: float, U: float, h: float) -> Allocation:
+        m = self.p.model
+        lo0, hi0 = feasible_interval(self.x_prev[0], m.delta_rate_max * h / m.delta_max)
+        lo1, hi1 = feasible_interval(self.x_prev[1], m.u_bow_rate_max * h / m.u_bow_max)
+        lower, upper = np.array((lo0, lo1)), np.array((hi0, hi1))
+        b = effectiveness_normalised(m, U)
+        x, status, iterations = self.solve_qp(*self.qp_matrices(tau_c, b), lower, upper)
+        # Interior-point iterates sit a hair inside or outside a bound: put them on it.
+        x0, x1 = clip(float(x[0]), lo0, hi0), clip(float(x[1]), lo1, hi1)
+        self.x_prev = (x0, x1)
+        tau_alloc = b[0] * x0 + b[1] * x1
+        return Allocation(x0 * m.delta_max, x1 * m.u_bow_max, tau_alloc, tau_c - tau_alloc, status, iterations,
+                          (lo0, lo1), (hi0, hi1))
 
 
 @dataclass

@@ -214,6 +214,9 @@ class AuvSlave(Fmi2Slave):
                                       variability=Fmi2Variability.fixed,
                                       initial=Fmi2Initial.calculated,
                                       description="Package and folder of the code this instance runs"))
+        # value reference -> attribute, per type: the fast path of get_real/set_real below
+        self._attributes = {kind: {vr: v.name for vr, v in self.vars.items() if isinstance(v, kind)}
+                            for kind in (Real, Integer)}
         self._inputs = tuple(s.name for s in self.VARIABLES if s.causality == INPUT and s.kind is float)
         self._real_parameters = tuple(s.name for s in self.VARIABLES
                                       if s.causality == PARAMETER and s.kind is float)
@@ -263,6 +266,32 @@ class AuvSlave(Fmi2Slave):
             return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
         self.step(current_time, step_size)
         return True
+
+    # --- values ---------------------------------------------------------------------------
+    # pythonfmu calls a getter closure per variable; a master reads every variable each step, so
+    # these read and write the attributes directly. A reference of another type falls back to
+    # pythonfmu, which raises the TypeError it always did.
+    def get_real(self, vrs):
+        d, names = self.__dict__, self._attributes[Real]
+        try:
+            return [d[names[vr]] for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        d, names = self.__dict__, self._attributes[Real]
+        try:
+            for vr, value in zip(vrs, values):
+                d[names[vr]] = value
+        except KeyError:
+            super().set_real(vrs, values)
+
+    def get_integer(self, vrs):
+        d, names = self.__dict__, self._attributes[Integer]
+        try:
+            return [int(d[names[vr]]) for vr in vrs]
+        except KeyError:
+            return super().get_integer(vrs)
 
     # --- modelDescription -------------------------------------------------------------------
     def to_xml(self, model_options=None) -> Element:

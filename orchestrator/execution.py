@@ -63,6 +63,7 @@ class Execution:
         self.algorithm = None
         self.events = None
         self.stop_reason: StopRequested | None = None
+        self.timings: dict[str, float] = {}  # wall seconds of set-up, the step loop, clean-up
         self._tmp = tempfile.TemporaryDirectory(prefix="orchestrator_")
 
     # --- logging from FMUs and from the master ----------------------------------------------
@@ -80,6 +81,9 @@ class Execution:
         dirs = extract_all([c.fmu for c in system.components], Path(self._tmp.name))
         for comp in system.components:
             self.slaves[comp.name] = Slave(comp.name, comp.fmu, self.mds[comp.name], dirs[comp.fmu], self.log)
+        if self.logger is None:  # nobody records: read only what the connections carry
+            for name, slave in self.slaves.items():
+                slave.read_only([c.start.variable for c in system.connections if c.start.component == name])
         plan = Plan(system, self.slaves)
         order = stepping_order(system)
         self.algorithm = ALGORITHMS[system.algorithm](plan, order)
@@ -118,6 +122,8 @@ class Execution:
             if logger is not None:
                 logger.stepped(s.start)
             h, t0 = s.step, s.start
+            loop_start = time.perf_counter()
+            self.timings["setup"] = loop_start - wall0
             for k in range(n):
                 if self.stop_reason is not None:
                     raise self.stop_reason
@@ -131,6 +137,7 @@ class Execution:
                         self.log("orchestrator", WARNING, f"event: {ev.target} = {ev.value!r} from t = {ev.at:g} s", t_next)
                 if progress is not None:
                     progress.stepped(k + 1)
+            self.timings["loop"] = time.perf_counter() - loop_start
             result = Result(n, s.stop, 0.0, True)
         except StopRequested as stop:
             t = s.start + k * s.step
@@ -148,7 +155,9 @@ class Execution:
             self.log("orchestrator", 4, f"{type(err).__name__}: {err} (simulation stopped)", t)
             result = Result(k, t, 0.0, False, f"{type(err).__name__}: {err}", 1)
         finally:
+            close_start = time.perf_counter()
             self.close(terminate=result.completed)
+            self.timings["finish"] = time.perf_counter() - close_start
             if self.progress is not None:
                 self.progress.close()
         result.wall_time = time.perf_counter() - wall0

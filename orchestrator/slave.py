@@ -79,6 +79,15 @@ class Slave:
         self._do_step = f["fmi2DoStep"]
 
     # --- set-up -----------------------------------------------------------------------------
+    def read_only(self, names: list[str]) -> None:
+        """Read just these Real variables each step (when nothing is logged)."""
+        chosen = [self.variables[n] for n in dict.fromkeys(names)]
+        self.logged = {"Real": chosen, "Integer": [], "Boolean": []}
+        self.real_vr, self.real_values = _arrays(fmi2ValueReference, fmi2Real, chosen)
+        self.int_vr, self.int_values = _arrays(fmi2ValueReference, fmi2Integer, [])
+        self.bool_vr, self.bool_values = _arrays(fmi2ValueReference, fmi2Boolean, [])
+        self.real_index = {v.name: i for i, v in enumerate(chosen)}
+
     def connect_inputs(self, names: list[str]) -> None:
         """The inputs the master writes every step, in this order, into ``input_values``."""
         self.input_vr = (fmi2ValueReference * len(names))(*[self.variables[n].vr for n in names])

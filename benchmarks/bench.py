@@ -1,0 +1,318 @@
+"""Benchmark of the co-simulation master: scenario3 stretched to 400 s (40,000 steps).
+
+    python benchmarks/bench.py [--stop 400] [--repeat 5]
+
+Five ways of running the same FMUs and connections, each in a fresh process, alternating, the
+median of ``--repeat`` repetitions; only the stepping loop is timed (instantiation and imports
+are not, the same for every variant):
+
+  (a) the orchestrator with full MCAP logging        (b) the orchestrator, logging off
+  (c) a minimal hand-written fmpy loop, no logging   (d) libcosim running the exported SSP
+  (e) the model classes called from Python, no FMI
+
+Then a breakdown of (a) per phase, the QP solve-time distribution, the MCAP write rate and the
+peak memory of 80 s and 400 s runs. Prints a table; it is not a test.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from importlib.metadata import version
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SCENARIO3 = ROOT / "ssp" / "scenario3.json"
+VARIANTS = ("a", "b", "c", "d", "e")
+LABELS = {"a": "(a) orchestrator, full MCAP log", "b": "(b) orchestrator, no log",
+          "c": "(c) minimal fmpy loop", "d": "(d) libcosim, exported SSP", "e": "(e) models, no FMI"}
+
+
+# --- the variants, each run in its own process (--one) ------------------------------------------
+def load(stop: float):
+    from orchestrator.system import load as load_system
+    from orchestrator.validate import check
+    system = load_system(SCENARIO3)
+    system.stop = stop
+    mds, _ = check(system)
+    return system, mds
+
+
+def variant_orchestrator(stop: float, log: bool, out: Path) -> dict:
+    from orchestrator.execution import Execution
+    from orchestrator.observers import McapLogger
+    system, mds = load(stop)
+    logger = McapLogger(out) if log else None
+    execution = Execution(system, mds, logger)
+    result = execution.run()
+    assert result.completed, result.reason
+    return {"loop_s": execution.timings["loop"] + (execution.timings["finish"] if log else 0.0),
+            "steps": result.steps, "messages": result.messages}
+
+
+def variant_fmpy_loop(stop: float) -> dict:
+    """The floor of the FMI calls: one setReal, one doStep, one getReal of the connected outputs
+    per FMU and step, on arrays made once, Gauss-Seidel in the orchestrator's order."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+    system, mds = load(stop)
+    tmp = tempfile.mkdtemp()
+    fmus, arrays = {}, {}
+    for comp in system.components:
+        md = mds[comp.name]
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(comp.fmu), os.path.join(tmp, comp.name)),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        for k, v in comp.parameters.items():
+            (fmu.setString if isinstance(v, str) else fmu.setReal)([vr[k]], [v])
+        fmus[comp.name] = (fmu, vr)
+    order = ["reference", "controller", "allocator", "plant"]
+    plan = {}
+    for name in order:
+        fmu, vr = fmus[name]
+        outs = [c.start.variable for c in system.connections if c.start.component == name]
+        outs = list(dict.fromkeys(outs))
+        ins = [c for c in system.connections if c.end.component == name]
+        plan[name] = {"out_names": outs, "out_vr": (fmi2ValueReference * len(outs))(*[vr[o] for o in outs]),
+                      "out": (fmi2Real * len(outs))(), "ins": ins,
+                      "in_vr": (fmi2ValueReference * len(ins))(*[vr[c.end.variable] for c in ins]),
+                      "in": (fmi2Real * len(ins))()}
+    for name in order:
+        fmus[name][0].enterInitializationMode()
+    for name in order:
+        fmus[name][0].exitInitializationMode()
+    index = {name: {o: i for i, o in enumerate(plan[name]["out_names"])} for name in order}
+    for name in order:
+        p = plan[name]
+        fmus[name][0].fmi2GetReal(fmus[name][0].component, p["out_vr"], len(p["out"]), p["out"])
+    seq = []
+    for name in order:
+        fmu = fmus[name][0]
+        p = plan[name]
+        copies = [(plan[c.start.component]["out"], index[c.start.component][c.start.variable], j)
+                  for j, c in enumerate(p["ins"])]
+        f = fmu._functions
+        seq.append((fmu.component, f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"], p["in_vr"], p["in"],
+                    len(p["in"]), p["out_vr"], p["out"], len(p["out"]), copies))
+    n, h = system.steps, system.step
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        for comp, set_real, do_step, get_real, in_vr, in_v, n_in, out_vr, out_v, n_out, copies in seq:
+            for src, i, j in copies:
+                in_v[j] = src[i]
+            if n_in:
+                set_real(comp, in_vr, n_in, in_v)
+            if do_step(comp, t, h, 1) > 1:
+                raise RuntimeError("doStep failed")
+            if n_out:
+                get_real(comp, out_vr, n_out, out_v)
+    loop = time.perf_counter() - t0
+    return {"loop_s": loop, "steps": n}
+
+
+def variant_libcosim(stop: float, ssp: Path) -> dict:
+    from orchestrator.interop import in_subprocess
+    _, report = in_subprocess(["system", str(ssp), "--stop", str(stop), "--step", "0.01"],
+                              Path(tempfile.mkdtemp()) / "out.npz", timeout=3600)
+    return {"loop_s": report["wall_s"], "steps": int(round(stop / 0.01))}
+
+
+def variant_models(stop: float, qp_times: list | None = None) -> dict:
+    """The same loop over the plain models: what Python spends on the physics and control."""
+    from components.allocation import QPAllocator
+    from components.plant import PlantParameters, YawPlant
+    from components.physics import VehicleModel
+    from components.reference import ReferenceGenerator, ReferenceParameters
+    from components.smc import SlidingModeController
+    ref = ReferenceGenerator(ReferenceParameters(heading_table_deg="0 30; 30 -60"))
+    plant = YawPlant(PlantParameters(VehicleModel(N_uud=0.5 * 1026 * 1.8 ** 3 * 0.00505)))
+    smc, alloc = SlidingModeController(), QPAllocator()
+    if qp_times is not None:
+        solve = alloc.solve_qp
+
+        def timed_solve(*args):
+            t = time.perf_counter()
+            out = solve(*args)
+            qp_times.append(time.perf_counter() - t)
+            return out
+        alloc.solve_qp = timed_solve
+    psi_d, rate_d, acc_d, U_cmd = ref.at(0.0)
+    h, n = 0.01, int(round(stop / 0.01))
+    psi, r, U = plant.x[0], plant.x[1], plant.x[2]
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        psi_d, rate_d, acc_d, U_cmd = ref.step(t, h)
+        tau = smc.compute(psi, r, U, psi_d, rate_d, acc_d).tau_c
+        a = alloc.allocate(tau, U, h)
+        plant.step(t, h, a.delta_cmd, a.u_bow_cmd, U_cmd)
+        psi, r, U = plant.x[0], plant.x[1], plant.x[2]
+    return {"loop_s": time.perf_counter() - t0, "steps": n}
+
+
+def breakdown(stop: float, out: Path) -> dict:
+    """Variant (a) with every phase timed (the instrumentation itself costs a little)."""
+    from orchestrator import algorithm, observers, slave
+    acc = defaultdict(float)
+
+    def timed(key, fn):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[key if isinstance(key, str) else key(args)] += time.perf_counter() - t
+        return wrapper
+
+    slave.Slave.step = timed(lambda a: f"doStep {a[0].name}", slave.Slave.step)
+    slave.Slave.read = timed("getReal/getInteger/getBoolean", slave.Slave.read)
+    slave.Slave.write_inputs = timed("setReal", slave.Slave.write_inputs)
+    observers.Encoder.encode = timed("log encoding (JSON)", observers.Encoder.encode)
+    original_stepped = observers.McapLogger.stepped
+
+    def stepped(self, t):
+        t0 = time.perf_counter()
+        enc0 = acc["log encoding (JSON)"]
+        original_stepped(self, t)
+        acc["log writing (MCAP)"] += time.perf_counter() - t0 - (acc["log encoding (JSON)"] - enc0)
+    observers.McapLogger.stepped = stepped
+    step_before = algorithm.GaussSeidel.step
+    algorithm.GaussSeidel.step = timed("algorithm.step (total)", step_before)
+    r = variant_orchestrator(stop, True, out)
+    phases = dict(acc)
+    inner = sum(v for k, v in phases.items() if k.startswith(("doStep", "get", "setReal")))
+    phases["master bookkeeping (copies, loop)"] = r["loop_s"] - inner - phases["log encoding (JSON)"] \
+        - phases["log writing (MCAP)"]
+    phases.pop("algorithm.step (total)")
+    return {"loop_s": r["loop_s"], "phases": phases, "messages": r["messages"]}
+
+
+def one(args) -> None:
+    out = Path(tempfile.mkdtemp()) / "bench.mcap"
+    if args.one == "a":
+        r = variant_orchestrator(args.stop, True, out)
+    elif args.one == "b":
+        r = variant_orchestrator(args.stop, False, out)
+    elif args.one == "c":
+        r = variant_fmpy_loop(args.stop)
+    elif args.one == "d":
+        r = variant_libcosim(args.stop, Path(args.ssp))
+    elif args.one == "e":
+        r = variant_models(args.stop)
+    elif args.one == "breakdown":
+        r = breakdown(args.stop, out)
+    elif args.one == "qp":
+        times: list[float] = []
+        r = variant_models(args.stop, times)
+        times.sort()
+        r["qp_median_us"] = times[len(times) // 2] * 1e6
+        r["qp_p99_us"] = times[int(len(times) * 0.99)] * 1e6
+        r["qp_max_us"] = times[-1] * 1e6
+    elif args.one == "memory":
+        r = variant_orchestrator(args.stop, True, out)
+    r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps(r))
+    sys.stdout.flush()
+    os._exit(0)  # skip pythonfmu's teardown; the numbers are out
+
+
+def child(variant: str, stop: float, ssp: Path) -> dict:
+    r = subprocess.run([sys.executable, __file__, "--one", variant, "--stop", str(stop), "--ssp", str(ssp)],
+                       capture_output=True, text=True, cwd=ROOT, timeout=3600)
+    if r.returncode != 0:
+        raise SystemExit(f"variant {variant} failed: {r.stderr[-2000:]}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--stop", type=float, default=400.0)
+    p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--one", choices=VARIANTS + ("breakdown", "qp", "memory"), help=argparse.SUPPRESS)
+    p.add_argument("--ssp", default="", help=argparse.SUPPRESS)
+    p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    args = p.parse_args()
+    if args.one:
+        one(args)
+        return 0
+
+    import build_fmus
+    from orchestrator.cli import main as orchestrator
+    build_fmus.build(ROOT / "fmus", quiet=True)
+    ssp = Path(tempfile.mkdtemp()) / "scenario3.ssp"
+    with open(os.devnull, "w") as devnull:
+        old, sys.stdout = sys.stdout, devnull
+        try:
+            assert orchestrator(["export-ssp", str(SCENARIO3), "-o", str(ssp)]) == 0
+        finally:
+            sys.stdout = old
+    steps = int(round(args.stop / 0.01))
+    print(f"scenario3 for {args.stop:g} s ({steps} steps of 0.01 s); {args.repeat} repetitions, alternating, "
+          f"median; each variant in a fresh process", flush=True)
+    samples = defaultdict(list)
+    for rep in range(args.repeat):
+        for v in VARIANTS:
+            samples[v].append(child(v, args.stop, ssp)["loop_s"])
+        print(f"  repetition {rep + 1}: " + "  ".join(f"{v}={samples[v][-1]:.2f}s" for v in VARIANTS), flush=True)
+    med = {v: statistics.median(samples[v]) for v in VARIANTS}
+
+    print()
+    print(f"| variant | loop (s), median | steps/s | µs/step | spread (min-max, s) |")
+    print(f"| --- | ---: | ---: | ---: | ---: |")
+    for v in VARIANTS:
+        print(f"| {LABELS[v]} | {med[v]:.3f} | {steps / med[v]:,.0f} | {med[v] / steps * 1e6:.1f} | "
+              f"{min(samples[v]):.2f}-{max(samples[v]):.2f} |")
+    ratios = {"a/c": med["a"] / med["c"], "b/c": med["b"] / med["c"], "d/a": med["d"] / med["a"],
+              "c/e": med["c"] / med["e"]}
+    targets = {"a/c": ("<=", 1.5), "b/c": ("<=", 1.15), "d/a": (">=", 2.0), "c/e": None}
+    print()
+    print("| ratio | value | target | met |")
+    print("| --- | ---: | --- | --- |")
+    for k, v in ratios.items():
+        t = targets[k]
+        met = "–" if t is None else ("yes" if (v <= t[1] if t[0] == "<=" else v >= t[1]) else "**no**")
+        print(f"| {k} | {v:.2f} | {'' if t is None else f'{t[0]} {t[1]}'} | {met} |")
+
+    bd = child("breakdown", args.stop, ssp)
+    print()
+    print(f"Breakdown of (a), instrumented run ({bd['loop_s']:.2f} s with the timers):")
+    print("| phase | s | share | µs/step |")
+    print("| --- | ---: | ---: | ---: |")
+    for k, v in sorted(bd["phases"].items(), key=lambda kv: -kv[1]):
+        print(f"| {k} | {v:.3f} | {v / bd['loop_s']:.0%} | {v / steps * 1e6:.1f} |")
+    log_time = bd["phases"]["log encoding (JSON)"] + bd["phases"]["log writing (MCAP)"]
+    rate = bd["messages"] / log_time
+    print(f"\nMCAP log: {bd['messages']} messages in {log_time:.2f} s of encoding and writing: {rate:,.0f} messages/s")
+
+    qp = child("qp", args.stop, ssp)
+    print(f"QP solve (piqp update + solve, {steps} solves): median {qp['qp_median_us']:.1f} µs, "
+          f"p99 {qp['qp_p99_us']:.1f} µs, max {qp['qp_max_us']:.1f} µs (target: median <= 20 µs: "
+          f"{'met' if qp['qp_median_us'] <= 20 else 'NOT met'})")
+    short, long_ = child("memory", 80.0, ssp), child("memory", args.stop, ssp)
+    growth = long_["peak_rss_mb"] - short["peak_rss_mb"]
+    print(f"Peak RSS of (a): {short['peak_rss_mb']:.1f} MB for 80 s, {long_['peak_rss_mb']:.1f} MB for "
+          f"{args.stop:g} s: {growth:+.1f} MB (target: within 20 MB: {'met' if abs(growth) <= 20 else 'NOT met'})")
+    print(f"\nMachine: {os.cpu_count()} cores, {platform.processor() or platform.machine()}, Python "
+          f"{platform.python_version()}; " + ", ".join(f"{p} {version(p)}" for p in
+                                                      ("fmpy", "pythonfmu", "piqp", "mcap", "numpy", "libcosimpy")))
+    if args.json:
+        args.json.write_text(json.dumps({"median_s": med, "samples": samples, "ratios": ratios, "breakdown": bd,
+                                         "qp": qp, "memory": {"short": short, "long": long_}}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
