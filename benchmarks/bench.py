@@ -49,6 +49,7 @@ def load(stop: float):
 
 
 def variant_orchestrator(stop: float, log: bool, out: Path) -> dict:
+    """The loop, plus for (a) the wait at the end until the writer has finished the file."""
     from orchestrator.execution import Execution
     from orchestrator.observers import McapLogger
     system, mds = load(stop)
@@ -57,7 +58,9 @@ def variant_orchestrator(stop: float, log: bool, out: Path) -> dict:
     result = execution.run()
     assert result.completed, result.reason
     return {"loop_s": execution.timings["loop"] + (execution.timings["finish"] if log else 0.0),
-            "steps": result.steps, "messages": result.messages}
+            "finish_s": execution.timings["finish"], "steps": result.steps, "messages": result.messages,
+            "writer_busy_s": logger.writer_report.get("busy_s", 0.0) if log else 0.0,
+            "writer_peak_rss_mb": logger.writer_report.get("peak_rss_mb", 0.0) if log else 0.0}
 
 
 def variant_fmpy_loop(stop: float) -> dict:
@@ -164,39 +167,32 @@ def variant_models(stop: float, qp_times: list | None = None) -> dict:
 
 
 def breakdown(stop: float, out: Path) -> dict:
-    """Variant (a) with every phase timed (the instrumentation itself costs a little)."""
-    from orchestrator import algorithm, observers, slave
+    """Variant (a) with every phase timed (the timers themselves cost a little)."""
+    from orchestrator import observers, slave
     acc = defaultdict(float)
 
     def timed(key, fn):
-        def wrapper(*args, **kwargs):
+        def wrapper(*args):
             t = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                acc[key if isinstance(key, str) else key(args)] += time.perf_counter() - t
+            result = fn(*args)
+            acc[key] += time.perf_counter() - t
+            return result
         return wrapper
 
-    slave.Slave.step = timed(lambda a: f"doStep {a[0].name}", slave.Slave.step)
-    slave.Slave.read = timed("getReal/getInteger/getBoolean", slave.Slave.read)
-    slave.Slave.write_inputs = timed("setReal", slave.Slave.write_inputs)
-    observers.Encoder.encode = timed("log encoding (JSON)", observers.Encoder.encode)
-    original_stepped = observers.McapLogger.stepped
+    hot_path = slave.Slave.hot_path
 
-    def stepped(self, t):
-        t0 = time.perf_counter()
-        enc0 = acc["log encoding (JSON)"]
-        original_stepped(self, t)
-        acc["log writing (MCAP)"] += time.perf_counter() - t0 - (acc["log encoding (JSON)"] - enc0)
-    observers.McapLogger.stepped = stepped
-    step_before = algorithm.GaussSeidel.step
-    algorithm.GaussSeidel.step = timed("algorithm.step (total)", step_before)
+    def timed_hot_path(self):
+        component, set_real, do_step, refs, values, n, reads = hot_path(self)
+        reads = [(timed("fmi2Get* (every variable)", get), vr, k, v, name) for get, vr, k, v, name in reads]
+        return (component, timed("fmi2SetReal", set_real), timed(f"fmi2DoStep {self.name}", do_step),
+                refs, values, n, reads)
+    slave.Slave.hot_path = timed_hot_path
+    observers.McapLogger.stepped = timed("log: values into the writer's pipe", observers.McapLogger.stepped)
     r = variant_orchestrator(stop, True, out)
     phases = dict(acc)
-    inner = sum(v for k, v in phases.items() if k.startswith(("doStep", "get", "setReal")))
-    phases["master bookkeeping (copies, loop)"] = r["loop_s"] - inner - phases["log encoding (JSON)"] \
-        - phases["log writing (MCAP)"]
-    phases.pop("algorithm.step (total)")
+    phases["log: waiting at the end for the writer"] = r["finish_s"]
+    phases["master bookkeeping (copies, loop)"] = r["loop_s"] - sum(phases.values())
+    return {"loop_s": r["loop_s"], "phases": phases, "messages": r["messages"], "writer_busy_s": r["writer_busy_s"]}
     return {"loop_s": r["loop_s"], "phases": phases, "messages": r["messages"]}
 
 
@@ -288,14 +284,15 @@ def main() -> int:
 
     bd = child("breakdown", args.stop, ssp)
     print()
-    print(f"Breakdown of (a), instrumented run ({bd['loop_s']:.2f} s with the timers):")
+    print(f"Breakdown of (a), instrumented run ({bd['loop_s']:.2f} s with the timers); the JSON encoding and "
+          f"MCAP writing run in the writer process, beside the loop:")
     print("| phase | s | share | µs/step |")
     print("| --- | ---: | ---: | ---: |")
     for k, v in sorted(bd["phases"].items(), key=lambda kv: -kv[1]):
         print(f"| {k} | {v:.3f} | {v / bd['loop_s']:.0%} | {v / steps * 1e6:.1f} |")
-    log_time = bd["phases"]["log encoding (JSON)"] + bd["phases"]["log writing (MCAP)"]
-    rate = bd["messages"] / log_time
-    print(f"\nMCAP log: {bd['messages']} messages in {log_time:.2f} s of encoding and writing: {rate:,.0f} messages/s")
+    rate = bd["messages"] / bd["writer_busy_s"]
+    print(f"\nMCAP log: the writer process encoded and wrote {bd['messages']} messages in {bd['writer_busy_s']:.2f} s "
+          f"of its own time: {rate:,.0f} messages/s")
 
     qp = child("qp", args.stop, ssp)
     print(f"QP solve (piqp update + solve, {steps} solves): median {qp['qp_median_us']:.1f} µs, "
@@ -303,8 +300,11 @@ def main() -> int:
           f"{'met' if qp['qp_median_us'] <= 20 else 'NOT met'})")
     short, long_ = child("memory", 80.0, ssp), child("memory", args.stop, ssp)
     growth = long_["peak_rss_mb"] - short["peak_rss_mb"]
-    print(f"Peak RSS of (a): {short['peak_rss_mb']:.1f} MB for 80 s, {long_['peak_rss_mb']:.1f} MB for "
-          f"{args.stop:g} s: {growth:+.1f} MB (target: within 20 MB: {'met' if abs(growth) <= 20 else 'NOT met'})")
+    writer_growth = long_["writer_peak_rss_mb"] - short["writer_peak_rss_mb"]
+    print(f"Peak RSS of (a), master: {short['peak_rss_mb']:.1f} MB for 80 s, {long_['peak_rss_mb']:.1f} MB for "
+          f"{args.stop:g} s: {growth:+.1f} MB; log writer: {short['writer_peak_rss_mb']:.1f} MB, "
+          f"{long_['writer_peak_rss_mb']:.1f} MB: {writer_growth:+.1f} MB (target: within 20 MB: "
+          f"{'met' if abs(growth) <= 20 and abs(writer_growth) <= 20 else 'NOT met'})")
     print(f"\nMachine: {os.cpu_count()} cores, {platform.processor() or platform.machine()}, Python "
           f"{platform.python_version()}; " + ", ".join(f"{p} {version(p)}" for p in
                                                       ("fmpy", "pythonfmu", "piqp", "mcap", "numpy", "libcosimpy")))

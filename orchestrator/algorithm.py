@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from fmpy.fmi2 import fmi2Real
 
-from .slave import Slave
+from .slave import FmiCallFailed, Slave
 from .system import System
 
 
@@ -68,15 +68,15 @@ class Plan:
     def hold(self, component: str, variable: str, value: float) -> None:
         """From now on, the input takes ``value`` instead of its source."""
         j = self.positions[(component, variable)]
-        self.transfers[component] = [(v, i, k) for (v, i, k) in self.transfers[component] if k != j]
-        self.transfers[component].append((constant(value), 0, j))
+        copies = self.transfers[component]  # changed in place: the algorithm holds this list
+        copies[:] = [(v, i, k) for (v, i, k) in copies if k != j] + [(constant(value), 0, j)]
 
-    def feed(self, name: str) -> None:
+    def feed(self, name: str, t: float) -> None:
         """Copy the current source values into a component's inputs and write them."""
         dst = self.slaves[name].input_values
         for values, i, j in self.transfers[name]:
             dst[j] = values[i]
-        self.slaves[name].write_inputs()
+        self.slaves[name].write_inputs(t)
 
 
 def constant(value: float):
@@ -87,44 +87,74 @@ def constant(value: float):
 
 
 class Algorithm:
+    """Steps the components; ``calls`` holds, per component in order, everything its step
+    touches (resolved once: the loop makes no lookups, builds nothing, checks every status)."""
     name = ""
 
     def __init__(self, plan: Plan, order: list[str]):
         self.plan = plan
         self.sequence = [(n, plan.slaves[n]) for n in order]
+        self.calls = [(n, plan.transfers[n], *plan.slaves[n].hot_path()) for n in order]
 
-    def propagate(self) -> None:
+    def propagate(self, t: float) -> None:
         """Initialization: inputs from the current outputs, in stepping order."""
         for name, slave in self.sequence:
-            self.plan.feed(name)
-            slave.read()
+            self.plan.feed(name, t)
+            slave.read(t)
 
     def step(self, t: float, h: float) -> None:
         raise NotImplementedError
+
+
+def _feed(name, copies, component, set_real, inputs, values, n, t):
+    for src, i, j in copies:
+        values[j] = src[i]
+    if n:
+        status = set_real(component, inputs, n, values)
+        if status > 1:
+            raise FmiCallFailed(name, "fmi2SetReal", status, t)
+
+
+def _read(name, component, reads, t):
+    for get, refs, n, values, fname in reads:
+        status = get(component, refs, n, values)
+        if status > 1:
+            raise FmiCallFailed(name, fname, status, t)
 
 
 class GaussSeidel(Algorithm):
     name = "gauss-seidel"
 
     def step(self, t: float, h: float) -> None:
-        feed = self.plan.feed
-        for name, slave in self.sequence:
-            feed(name)
-            slave.step(t, h)
-            slave.read()
+        for name, copies, component, set_real, do_step, inputs, values, n, reads in self.calls:
+            for src, i, j in copies:
+                values[j] = src[i]
+            if n:
+                status = set_real(component, inputs, n, values)
+                if status > 1:
+                    raise FmiCallFailed(name, "fmi2SetReal", status, t)
+            status = do_step(component, t, h, 1)
+            if status > 1:
+                raise FmiCallFailed(name, "fmi2DoStep", status, t)
+            for get, refs, count, out, fname in reads:
+                status = get(component, refs, count, out)
+                if status > 1:
+                    raise FmiCallFailed(name, fname, status, t)
 
 
 class Jacobi(Algorithm):
     name = "jacobi"
 
     def step(self, t: float, h: float) -> None:
-        feed = self.plan.feed
-        for name, _ in self.sequence:
-            feed(name)
-        for _, slave in self.sequence:
-            slave.step(t, h)
-        for _, slave in self.sequence:
-            slave.read()
+        calls = self.calls
+        for name, copies, component, set_real, do_step, inputs, values, n, reads in calls:
+            _feed(name, copies, component, set_real, inputs, values, n, t)
+        for name, copies, component, set_real, do_step, inputs, values, n, reads in calls:
+            status = do_step(component, t, h, 1)
+            if status > 1:
+                raise FmiCallFailed(name, "fmi2DoStep", status, t)
+        for name, copies, component, set_real, do_step, inputs, values, n, reads in calls:
+            _read(name, component, reads, t)
 
 
 ALGORITHMS = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}

@@ -63,13 +63,19 @@ class Execution:
         self.algorithm = None
         self.events = None
         self.stop_reason: StopRequested | None = None
+        self.t = system.start  # the communication point being worked on
         self.timings: dict[str, float] = {}  # wall seconds of set-up, the step loop, clean-up
+        self.log_error = ""
         self._tmp = tempfile.TemporaryDirectory(prefix="orchestrator_")
 
     # --- logging from FMUs and from the master ----------------------------------------------
     def log(self, component: str, status: int, message: str, t: float) -> None:
         if self.logger is not None:
             self.logger.log(component, status, message, t)
+
+    def fmu_log(self, component: str, status: int, message: str) -> None:
+        """An FMU's log message, stamped with the start of the step in progress."""
+        self.log(component, status, message, self.t)
 
     def request_stop(self, reason: str, exit_code: int) -> None:
         """Called from a signal handler: the loop stops before the next step."""
@@ -80,7 +86,7 @@ class Execution:
         system = self.system
         dirs = extract_all([c.fmu for c in system.components], Path(self._tmp.name))
         for comp in system.components:
-            self.slaves[comp.name] = Slave(comp.name, comp.fmu, self.mds[comp.name], dirs[comp.fmu], self.log)
+            self.slaves[comp.name] = Slave(comp.name, comp.fmu, self.mds[comp.name], dirs[comp.fmu], self.fmu_log)
         if self.logger is None:  # nobody records: read only what the connections carry
             for name, slave in self.slaves.items():
                 slave.read_only([c.start.variable for c in system.connections if c.start.component == name])
@@ -97,11 +103,11 @@ class Execution:
             slave.setup(s.start, s.stop)
             slave.set_start_values(comp.parameters)
         for name, slave in self.algorithm.sequence:
-            slave.call("fmi2EnterInitializationMode")
-        self.algorithm.propagate()
+            slave.call("fmi2EnterInitializationMode", time=s.start)
+        self.algorithm.propagate(s.start)
         for name, slave in self.algorithm.sequence:
-            slave.call("fmi2ExitInitializationMode")
-        self.algorithm.propagate()
+            slave.call("fmi2ExitInitializationMode", time=s.start)
+        self.algorithm.propagate(s.start)
 
     def run(self) -> Result:
         s = self.system
@@ -127,7 +133,7 @@ class Execution:
             for k in range(n):
                 if self.stop_reason is not None:
                     raise self.stop_reason
-                t = t0 + k * h  # no accumulated round-off in the communication points
+                self.t = t = t0 + k * h  # no accumulated round-off in the communication points
                 algorithm.step(t, h)
                 t_next = t0 + (k + 1) * h
                 if logger is not None:
@@ -160,6 +166,8 @@ class Execution:
             self.timings["finish"] = time.perf_counter() - close_start
             if self.progress is not None:
                 self.progress.close()
+        if self.log_error and result.completed:
+            result = Result(result.steps, result.end_time, 0.0, False, self.log_error, 1)
         result.wall_time = time.perf_counter() - wall0
         result.simulated = result.end_time - s.start
         result.messages = self.logger.messages if self.logger is not None else 0
@@ -170,9 +178,12 @@ class Execution:
             try:
                 slave.close(terminate)
             except Exception as err:
-                self.log(slave.name, 3, f"clean-up failed: {err}", slave.time)
+                self.log(slave.name, 3, f"clean-up failed: {err}", self.t)
         if self.logger is not None:
-            self.logger.close()
+            try:
+                self.logger.close()
+            except RunFailed as err:
+                self.log_error = str(err)
         self._tmp.cleanup()
 
 

@@ -8,35 +8,29 @@ MCAP layout (opens in Foxglove or Lichtblick; plot by message path, e.g. ``/plan
   sha256) and ``parameters/<component>`` (every parameter after initialization);
 - the system file as an attachment.
 
-Chunks are flushed to disk every ``flush_interval`` seconds of wall-clock time (default 1 s), so a
-run killed hard loses at most that much; ``orchestrator recover`` rebuilds such a file.
+The encoding and writing happen in a writer process (``logwriter.py``); the master's loop only
+appends each step's raw values to a buffer that goes down a pipe every 64 KiB or 0.25 s. The
+writer flushes a chunk to disk every ``flush_interval`` seconds (default 1 s): if the master dies,
+the writer still finishes the file; if both die at once (a power cut), at most the last
+``flush_interval + 0.25`` s of wall-clock time is lost, and ``orchestrator recover`` rebuilds a
+valid file from the rest.
 """
 from __future__ import annotations
 
 import hashlib
 import json
-import math
-import os
+import struct
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
-
-from .slave import Slave
-
+from .errors import RunFailed
+from .logwriter import frame
 LOG_LEVELS = {0: 2, 1: 3, 2: 3, 3: 4, 4: 5, 5: 2}  # FMI status -> Foxglove Log level
-FOXGLOVE_LOG_SCHEMA = {
-    "title": "foxglove.Log", "type": "object",
-    "properties": {
-        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-        "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
-        "message": {"type": "string"}, "name": {"type": "string"},
-        "file": {"type": "string"}, "line": {"type": "integer"},
-    },
-}
-_JSON_TYPES = {"Real": "number", "Integer": "integer", "Boolean": "boolean"}
-_BOOL = ("false", "true")
+SEND_BYTES, SEND_SECONDS = 1 << 16, 0.25
+_STAMP = struct.Struct("<q")
 
 
 def ns(t: float) -> int:
@@ -62,89 +56,74 @@ def tool_versions() -> dict[str, str]:
     return out
 
 
-class Encoder:
-    """The JSON text of one component's logged variables, by a format string made once."""
-
-    def __init__(self, slave: Slave, selected: set[str] | None):
-        self.slave = slave
-        keep = (lambda v: True) if selected is None else (lambda v: v.name in selected)
-        self.reals = [i for i, v in enumerate(slave.logged["Real"]) if keep(v)]
-        self.ints = [i for i, v in enumerate(slave.logged["Integer"]) if keep(v)]
-        self.bools = [i for i, v in enumerate(slave.logged["Boolean"]) if keep(v)]
-        lg = slave.logged
-        parts = ([f'"{lg["Real"][i].name}":%r' for i in self.reals]
-                 + [f'"{lg["Integer"][i].name}":%d' for i in self.ints]
-                 + [f'"{lg["Boolean"][i].name}":%s' for i in self.bools])
-        self.template = "{" + ",".join(parts) + "}"
-        self.everything = selected is None
-        self.variables = ([lg["Real"][i] for i in self.reals] + [lg["Integer"][i] for i in self.ints]
-                          + [lg["Boolean"][i] for i in self.bools])
-
-    def encode(self) -> bytes:
-        s = self.slave
-        if self.everything:
-            values = (*s.real_values, *s.int_values, *[_BOOL[b != 0] for b in s.bool_values])
-        else:
-            rv, iv, bv = s.real_values, s.int_values, s.bool_values
-            values = (*[rv[i] for i in self.reals], *[iv[i] for i in self.ints],
-                      *[_BOOL[bv[i] != 0] for i in self.bools])
-        text = self.template % values
-        if ":nan" in text or ":inf" in text or ":-inf" in text:  # not JSON: null them
-            text = json.dumps({v.name: (x if not isinstance(x, float) or math.isfinite(x) else None)
-                               for v, x in zip(self.variables, values)})
-        return text.encode()
-
-    def schema(self) -> bytes:
-        props = {}
-        for v in self.variables:
-            entry = {"type": _JSON_TYPES[v.type], "description": v.description, "causality": v.causality}
-            if v.unit:
-                entry["unit"] = v.unit
-            props[v.name] = entry
-        return json.dumps({"title": self.slave.name, "type": "object", "properties": props}).encode()
-
-
 class McapLogger:
-    """Writes the MCAP log; every method is safe to call after a fault, and ``close`` always is."""
+    """The master's side of the log: starts the writer process and feeds it; every method is safe
+    to call after a fault, and ``close`` always is (it returns when the file is finished)."""
 
     def __init__(self, path: Path, flush_interval: float = 1.0, signals: list[str] | None = None):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.file = open(self.path, "wb")
-        self.writer = Writer(self.file, compression=CompressionType.ZSTD)
-        self.writer.start(profile="", library="auv-heading-cosim orchestrator")
         self.flush_interval = flush_interval
         self.signals = signals
-        self.channels: list[tuple[int, Encoder]] = []
-        self.log_channel = None
+        self._errors = tempfile.TemporaryFile()
+        # Started now, so that its imports overlap the FMUs' instantiation.
+        self.process = subprocess.Popen([sys.executable, "-m", "orchestrator.logwriter"], stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, stderr=self._errors)
+        self.pipe = self.process.stdin
         self.messages = 0
-        self._last_flush = time.monotonic()
+        self.channels_per_step = 0
+        self._arrays: list = []
+        self._buffer = bytearray()
+        self._last_send = time.monotonic()
+        self._pending_logs: list[bytes] = []
         self._sequence = 0
+        self.started_ = False
         self.closed = False
+        self.writer_report: dict = {}
 
-    def _selected(self, component: str) -> set[str] | None:
+    def _selected(self, component: str) -> list[str] | None:
         if not self.signals:
             return None
         chosen = [s.split(".", 1)[1] for s in self.signals if s.split(".", 1)[0] == component]
-        if "*" in chosen:
-            return None
-        return set(chosen)
+        return None if "*" in chosen else chosen
+
+    def _send(self, kind: bytes, payload: bytes) -> None:
+        try:
+            self.pipe.write(frame(kind, payload))
+        except (BrokenPipeError, ValueError):
+            raise RunFailed(f"the log writer stopped: {self._writer_error()}") from None
+
+    def _send_json(self, kind: bytes, obj) -> None:
+        self._send(kind, json.dumps(obj).encode())
+
+    def _send_values(self) -> None:
+        if self._buffer:
+            self._send(b"V", bytes(self._buffer))
+            self._buffer.clear()
+        self._last_send = time.monotonic()
+
+    def _writer_error(self) -> str:
+        self._errors.seek(0)
+        text = self._errors.read().decode(errors="replace").strip()
+        return text.splitlines()[-1] if text else f"exit code {self.process.poll()}"
 
     def started(self, execution) -> None:
         system = execution.system
-        w = self.writer
-        log_schema = w.register_schema("foxglove.Log", "jsonschema", json.dumps(FOXGLOVE_LOG_SCHEMA).encode())
-        self.log_channel = w.register_channel("/log", "json", log_schema)
+        channels = []
         for name, slave in execution.slaves.items():
+            lg = slave.logged
+            variables = [[v.name, v.type, v.unit, v.description, v.causality]
+                         for v in lg["Real"] + lg["Integer"] + lg["Boolean"]]
             selected = self._selected(name)
-            if selected is not None and not selected:
-                continue
-            enc = Encoder(slave, selected)
-            schema_id = w.register_schema(f"auv.{name}", "jsonschema", enc.schema())
-            channel = w.register_channel(f"/{name}", "json", schema_id,
-                                         metadata={"fmu": str(slave.fmu_path), "guid": slave.md.guid})
-            self.channels.append((channel, enc))
-        w.add_metadata("run", {
+            if selected is None or selected:
+                self.channels_per_step += 1
+            channels.append({"topic": f"/{name}", "title": name, "schema": f"auv.{name}", "variables": variables,
+                             "selected": selected,
+                             "metadata": {"fmu": str(slave.fmu_path), "guid": slave.md.guid}})
+            self._arrays += [slave.real_values, slave.int_values, slave.bool_values]
+        self._send_json(b"S", {"path": str(self.path), "flush_interval": self.flush_interval, "channels": channels})
+        self.started_ = True
+        self._metadata("run", {
             "system": str(system.path), "system_sha256": system.sha256, "name": system.name,
             "algorithm": execution.algorithm.name, "order": ",".join(n for n, _ in execution.algorithm.sequence),
             "start": repr(system.start), "stop": repr(system.stop), "step": repr(system.step),
@@ -153,51 +132,70 @@ class McapLogger:
         })
         for name, slave in execution.slaves.items():
             md = slave.md
-            w.add_metadata(f"fmu/{name}", {"path": str(slave.fmu_path), "guid": md.guid,
+            self._metadata(f"fmu/{name}", {"path": str(slave.fmu_path), "guid": md.guid,
                                           "sha256": sha256_file(slave.fmu_path), "modelName": md.modelName,
-                                          "generationTool": md.generationTool or "",
-                                          "version": md.version or ""})
+                                          "generationTool": md.generationTool or "", "version": md.version or ""})
         if system.source_text:
-            w.add_attachment(create_time=ns(system.start), log_time=ns(system.start), name=system.path.name,
-                             media_type="application/json", data=system.source_text.encode())
+            self._send_json(b"A", {"name": system.path.name, "media_type": "application/json",
+                                   "log_time": ns(system.start), "data": system.source_text})
+        for payload in self._pending_logs:
+            self._send(b"L", payload)
+        self._pending_logs.clear()
+
+    def _metadata(self, name: str, data: dict[str, str]) -> None:
+        self._send_json(b"M", {"name": name, "data": data})
 
     def parameters(self, name: str, values: dict[str, str]) -> None:
-        self.writer.add_metadata(f"parameters/{name}", values)
+        self._metadata(f"parameters/{name}", values)
 
     def stepped(self, t: float) -> None:
-        stamp = ns(t)
-        add = self.writer.add_message
-        for channel, enc in self.channels:
-            add(channel, stamp, enc.encode(), stamp)
-        self.messages += len(self.channels)
-        now = time.monotonic()
-        if now - self._last_flush >= self.flush_interval:
-            self.flush()
-            self._last_flush = now
+        buf = self._buffer
+        buf += _STAMP.pack(ns(t))
+        for values in self._arrays:
+            buf += values
+        self.messages += self.channels_per_step
+        if len(buf) >= SEND_BYTES or time.monotonic() - self._last_send >= SEND_SECONDS:
+            self._send_values()
 
     def log(self, component: str, status: int, message: str, t: float) -> None:
-        if self.closed or self.log_channel is None:
+        if self.closed:
             return
         stamp = ns(t)
-        record = {"timestamp": {"sec": stamp // 1_000_000_000, "nsec": stamp % 1_000_000_000},
-                  "level": LOG_LEVELS.get(status, 2), "message": message, "name": component,
-                  "file": "", "line": 0}
         self._sequence += 1
-        self.writer.add_message(self.log_channel, stamp, json.dumps(record).encode(), stamp, self._sequence)
+        record = json.dumps({"timestamp": {"sec": stamp // 1_000_000_000, "nsec": stamp % 1_000_000_000},
+                             "level": LOG_LEVELS.get(status, 2), "message": message, "name": component,
+                             "file": "", "line": 0, "log_time": stamp}).encode()
         self.messages += 1
+        if not self.started_:
+            self._pending_logs.append(record)
+            return
+        self._send_values()  # keep the order of values and messages
+        self._send(b"L", record)
 
     def flush(self) -> None:
-        self.writer.flush()
-        os.fsync(self.file.fileno())
+        self._send_values()
+        self.pipe.flush()
 
     def close(self) -> None:
+        """Send what is left, end the writer's input, wait until the file is finished."""
         if self.closed:
             return
         self.closed = True
         try:
-            self.writer.finish()
-        finally:
-            self.file.close()
+            if self.started_:
+                self._send_values()
+            self.pipe.close()
+        except (BrokenPipeError, RunFailed, ValueError):
+            pass
+        out = self.process.stdout.read()
+        self.process.stdout.close()
+        self.process.wait(timeout=600)
+        if self.process.returncode != 0:
+            raise RunFailed(f"the log writer failed: {self._writer_error()}")
+        self.writer_report = json.loads(out.decode().strip().splitlines()[-1]) if out.strip() else {}
+        written = self.writer_report.get("messages", 0)
+        if self.started_ and written != self.messages:
+            raise RunFailed(f"the log writer wrote {written} messages of {self.messages}")
 
 
 class Progress:

@@ -17,7 +17,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
 from .errors import RunFailed
 
 STATUS_NAMES = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
-LOGGED_CAUSALITIES = ("input", "output", "local", "calculatedParameter")
+LOGGED_CAUSALITIES = ("input", "output", "local")  # parameters go into the metadata once
 
 
 class FmiCallFailed(RunFailed):
@@ -38,17 +38,17 @@ class Variable:
 
 
 class Slave:
-    """An instantiated FMU. ``values`` holds the last values read of every logged variable."""
+    """An instantiated FMU; ``real_values``, ``int_values``, ``bool_values`` hold the last values
+    read of every logged variable."""
 
     def __init__(self, name: str, fmu: Path, md, unzipdir: str, log):
         self.name = name
         self.fmu_path = fmu
         self.md = md
-        self.time = 0.0
-        self._log = log
+        self._log = log  # log(component, fmi_status, text): the execution adds the time
         self.variables = {v.name: Variable(v.name, v.type, v.valueReference, v.causality, v.unit,
                                            v.description or "") for v in md.modelVariables}
-        # The master logs every Real, Integer and Boolean that is not a fixed parameter.
+        # The master reads (and logs) every Real, Integer and Boolean input, output and local.
         self.logged = {t: [v for v in self.variables.values() if v.type == t and v.causality in LOGGED_CAUSALITIES]
                        for t in ("Real", "Integer", "Boolean")}
         self.real_vr, self.real_values = _arrays(fmi2ValueReference, fmi2Real, self.logged["Real"])
@@ -59,7 +59,7 @@ class Slave:
         self.n_inputs = 0
 
         def logger(env, instance, status, category, message):
-            self._log(self.name, status, (message or b"").decode(errors="replace"), self.time)
+            self._log(self.name, status, (message or b"").decode(errors="replace"))
 
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
@@ -120,37 +120,40 @@ class Slave:
             out[v.name] = value.decode() if isinstance(value, bytes) else repr(value)
         return out
 
-    def call(self, function: str, *args) -> None:
+    def call(self, function: str, *args, time: float = 0.0) -> None:
         """An FMI call outside the hot path, with its status checked."""
         status = self.fmu._functions[function](self._component, *args)
         if status > 1:
-            raise FmiCallFailed(self.name, function, status, self.time)
+            raise FmiCallFailed(self.name, function, status, time)
 
     def setup(self, start: float, stop: float) -> None:
-        self.time = start
-        self.call("fmi2SetupExperiment", 0, 0.0, start, 1, stop)
+        self.call("fmi2SetupExperiment", 0, 0.0, start, 1, stop, time=start)
 
     # --- hot path ---------------------------------------------------------------------------
-    def read(self) -> None:
-        c = self._component
-        if self._get_real(c, self.real_vr, len(self.real_values), self.real_values) > 1:
-            raise FmiCallFailed(self.name, "fmi2GetReal", 3, self.time)
-        if self.int_values and self._get_int(c, self.int_vr, len(self.int_values), self.int_values) > 1:
-            raise FmiCallFailed(self.name, "fmi2GetInteger", 3, self.time)
-        if self.bool_values and self._get_bool(c, self.bool_vr, len(self.bool_values), self.bool_values) > 1:
-            raise FmiCallFailed(self.name, "fmi2GetBoolean", 3, self.time)
+    def reads(self) -> list[tuple]:
+        """(fmi2Get function, value references, count, values, name) for each non-empty type."""
+        return [(fn, vr, len(values), values, fname) for fn, vr, values, fname in (
+            (self._get_real, self.real_vr, self.real_values, "fmi2GetReal"),
+            (self._get_int, self.int_vr, self.int_values, "fmi2GetInteger"),
+            (self._get_bool, self.bool_vr, self.bool_values, "fmi2GetBoolean")) if len(values)]
 
-    def write_inputs(self) -> None:
+    def hot_path(self) -> tuple:
+        """Everything the stepping loop touches, resolved once: the component pointer, the FMI
+        functions, the input and output arrays."""
+        return (self._component, self._set_real, self._do_step, self.input_vr, self.input_values,
+                self.n_inputs, self.reads())
+
+    def read(self, t: float) -> None:
+        for get, vr, n, values, fname in self.reads():
+            status = get(self._component, vr, n, values)
+            if status > 1:
+                raise FmiCallFailed(self.name, fname, status, t)
+
+    def write_inputs(self, t: float) -> None:
         if self.n_inputs:
             status = self._set_real(self._component, self.input_vr, self.n_inputs, self.input_values)
             if status > 1:
-                raise FmiCallFailed(self.name, "fmi2SetReal", status, self.time)
-
-    def step(self, t: float, h: float) -> None:
-        status = self._do_step(self._component, t, h, 1)
-        if status > 1:
-            raise FmiCallFailed(self.name, "fmi2DoStep", status, t)
-        self.time = t + h
+                raise FmiCallFailed(self.name, "fmi2SetReal", status, t)
 
     # --- tear-down --------------------------------------------------------------------------
     def close(self, terminate: bool) -> None:

@@ -53,16 +53,16 @@ def test_an_fmu_failing_at_5_s_leaves_a_readable_log_up_to_5_s(tmp_path, capsys)
 
 
 def test_an_exception_in_the_master_leaves_a_readable_log(tmp_path, capsys, monkeypatch):
-    from orchestrator import slave
+    from orchestrator import algorithm
 
-    original = slave.Slave.step
+    original = algorithm.GaussSeidel.step
 
     def failing(self, t, h):
-        if self.name == "allocator" and t >= 2.0 - 1e-9:
+        if t >= 2.0 - 1e-9:
             raise RuntimeError("injected failure")
         original(self, t, h)
 
-    monkeypatch.setattr(slave.Slave, "step", failing)
+    monkeypatch.setattr(algorithm.GaussSeidel, "step", failing)
     out = tmp_path / "exc.mcap"
     code = main(["run", str(SCENARIO3), "-o", str(out), "-q"])
     assert code == 1
@@ -74,9 +74,10 @@ def test_an_exception_in_the_master_leaves_a_readable_log(tmp_path, capsys, monk
 
 def start_long_run(tmp_path, name):
     out = tmp_path / f"{name}.mcap"
+    # A session of its own: the master and its log writer form one process group.
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(SCENARIO3), "-o", str(out),
                              "--stop-time", "100000", "-q"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 120
     # Wait until the run has flushed a few chunks (one per second of wall time).
     while time.monotonic() < deadline:
@@ -104,10 +105,10 @@ def test_a_signal_stops_the_run_and_the_log_is_finished(tmp_path, sig, exit_code
     assert any(sig.name in m["message"] for m in log_messages(out))
 
 
-def test_a_killed_run_is_recovered_from_its_complete_chunks(tmp_path):
+def test_a_power_cut_leaves_a_file_that_recover_rebuilds_from_its_complete_chunks(tmp_path):
     proc, out = start_long_run(tmp_path, "killed")
     time.sleep(1.5)
-    os.kill(proc.pid, signal.SIGKILL)
+    os.killpg(proc.pid, signal.SIGKILL)  # the master and the writer at once, as a power cut would
     proc.communicate(timeout=60)
     with pytest.raises(Exception):
         info(out)  # no footer: not readable as a finished file
@@ -119,3 +120,21 @@ def test_a_killed_run_is_recovered_from_its_complete_chunks(tmp_path):
     assert np.allclose(np.diff(plant["t"]), 0.01)  # contiguous: nothing in the middle is lost
     assert abs(len(data["/controller"]["t"]) - len(plant["t"])) <= 1  # a chunk may end mid-step
     assert info(fixed)["metadata"]["run"]["algorithm"] == "gauss-seidel"
+
+
+def test_a_killed_master_still_gets_its_log_finished_by_the_writer(tmp_path):
+    proc, out = start_long_run(tmp_path, "master_killed")
+    os.kill(proc.pid, signal.SIGKILL)  # the master only: the writer sees its input end
+    proc.communicate(timeout=60)
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            summary = info(out)
+            break
+        except Exception:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    assert summary["channels"]["/plant"] > 100
+    plant = read_channels(out, ["/plant"])["/plant"]
+    assert np.allclose(np.diff(plant["t"]), 0.01)
