@@ -195,3 +195,23 @@ def test_algebraic_loop_under_gauss_seidel_names_the_cycle(tmp_path, capsys, fee
 def test_unreadable_file(tmp_path, capsys):
     code, err = validate(tmp_path / "missing.json", capsys)
     assert code == 2 and "cannot read the file" in err
+
+
+def test_export_refuses_what_ssp_cannot_say(tmp_path, capsys):
+    path = system_file(tmp_path, lambda d: d.update(events=[{"set": "plant.delta_cmd", "at": 1.0, "value": 0.1}]))
+    assert main(["export-ssp", str(path), "-o", str(tmp_path / "x.ssp")]) == 2
+    assert "$.events: SSP 1.0 has no way to say that an input changes at a time" in capsys.readouterr().err
+
+
+def test_ssd_without_a_step_or_stop_time_is_explained(tmp_path, capsys):
+    ssd = tmp_path / "SystemStructure.ssd"
+    ssd.write_text('<?xml version="1.0"?><ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/'
+                   'SystemStructureDescription" name="s" version="1.0"><ssd:System name="s"><ssd:Elements/>'
+                   '</ssd:System><ssd:DefaultExperiment startTime="0"/></ssd:SystemStructureDescription>')
+    code, err = validate(ssd, capsys)
+    assert code == 2
+    assert "ssd:DefaultExperiment: no stopTime" in err and "osp:FixedStepAlgorithm baseStepSize" in err
+    broken = tmp_path / "broken.ssp"
+    broken.write_bytes(b"not a zip")
+    code, err = validate(broken, capsys)
+    assert code == 2 and "not a zip archive" in err
