@@ -16,7 +16,6 @@ peak memory of 80 s and 400 s runs. Prints a table; it is not a test.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import platform
@@ -70,7 +69,7 @@ def variant_fmpy_loop(stop: float) -> dict:
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
     system, mds = load(stop)
     tmp = tempfile.mkdtemp()
-    fmus, arrays = {}, {}
+    fmus = {}
     for comp in system.components:
         md = mds[comp.name]
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(comp.fmu), os.path.join(tmp, comp.name)),
@@ -266,8 +265,8 @@ def main() -> int:
     med = {v: statistics.median(samples[v]) for v in VARIANTS}
 
     print()
-    print(f"| variant | loop (s), median | steps/s | µs/step | spread (min-max, s) |")
-    print(f"| --- | ---: | ---: | ---: | ---: |")
+    print("| variant | loop (s), median | steps/s | µs/step | spread (min-max, s) |")
+    print("| --- | ---: | ---: | ---: | ---: |")
     for v in VARIANTS:
         print(f"| {LABELS[v]} | {med[v]:.3f} | {steps / med[v]:,.0f} | {med[v] / steps * 1e6:.1f} | "
               f"{min(samples[v]):.2f}-{max(samples[v]):.2f} |")

@@ -127,19 +127,11 @@ class GaussSeidel(Algorithm):
 
     def step(self, t: float, h: float) -> None:
         for name, copies, component, set_real, do_step, inputs, values, n, reads in self.calls:
-            for src, i, j in copies:
-                values[j] = src[i]
-            if n:
-                status = set_real(component, inputs, n, values)
-                if status > 1:
-                    raise FmiCallFailed(name, "fmi2SetReal", status, t)
+            _feed(name, copies, component, set_real, inputs, values, n, t)
             status = do_step(component, t, h, 1)
             if status > 1:
                 raise FmiCallFailed(name, "fmi2DoStep", status, t)
-            for get, refs, count, out, fname in reads:
-                status = get(component, refs, count, out)
-                if status > 1:
-                    raise FmiCallFailed(name, fname, status, t)
+            _read(name, component, reads, t)
 
 
 class Jacobi(Algorithm):

@@ -220,34 +220,29 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-def cmd_export_ssp(args) -> int:
-    from .ssp import export_ssp
-
+def _export(args, export) -> int:
     try:
         system, mds, problems, _ = load_and_check(args.file, build=True, quiet=True)
-        out = export_ssp(system, mds, Path(args.output))
-    except InvalidSystem as err:
-        _print_problems(err.problems)
-        return EXIT_INVALID
-    print(f"wrote {out}: {len(system.components)} components, {len(system.connections)} connections, "
-          f"step {system.step:g} s")
-    return 0
-
-
-def cmd_export_container(args) -> int:
-    from .container import export_container
-
-    try:
-        system, mds, problems, _ = load_and_check(args.file, build=True, quiet=True)
-        out = export_container(system, mds, Path(args.output))
+        out = export(system, mds, Path(args.output))
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
     except RuntimeError as err:
         print(f"failed: {err}", file=sys.stderr)
         return EXIT_FAILED
-    print(f"wrote {out}")
+    print(f"wrote {out}: {len(system.components)} components, {len(system.connections)} connections, "
+          f"step {system.step:g} s")
     return 0
+
+
+def cmd_export_ssp(args) -> int:
+    from .ssp import export_ssp
+    return _export(args, export_ssp)
+
+
+def cmd_export_container(args) -> int:
+    from .container import export_container
+    return _export(args, export_container)
 
 
 def parser() -> argparse.ArgumentParser:

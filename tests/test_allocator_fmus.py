@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from fmu_harness import FmuUnderTest, fmu_path
 
 N_UUD, B0, ALPHA = 15.1, 14.0, 4.0
 DELTA_MAX, DELTA_RATE, BOW_MAX, BOW_RATE = math.radians(30), math.radians(60), 1.0, 2.0
@@ -60,17 +59,8 @@ def by_enumeration(B, tau, lo, hi):
 
 
 @pytest.fixture
-def allocator():
-    made = []
-
-    def make(name="Allocator", **params):
-        f = FmuUnderTest(fmu_path(name), **params).initialize()
-        made.append(f)
-        return f
-
-    yield make
-    for f in made:
-        f.close()
+def allocator(fmu):
+    return lambda name="Allocator", **params: fmu(name, **params)
 
 
 def test_qp_agrees_with_two_independent_solvers_on_1000_random_cases(allocator):

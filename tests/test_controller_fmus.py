@@ -6,7 +6,6 @@ import random
 
 import pytest
 
-from fmu_harness import FmuUnderTest, fmu_path
 
 M33, N_UR, N_RR, N_UUD, B0, ALPHA = 50.0, -7.0, -49.0, 15.1, 14.0, 4.0
 DELTA_MAX = math.radians(30)
@@ -31,20 +30,6 @@ def smc_law(psi, r, U, psi_d, psi_d_dot, psi_d_ddot, lam, K, phi, switch):
     sw = {"sign": math.copysign(1.0, x) if x else 0.0, "sat": max(-1.0, min(1.0, x)),
           "tanh": math.tanh(x)}[switch]
     return M33 * (psi_d_ddot - lam * e_dot) + d33 * r - K * sw, s, e
-
-
-@pytest.fixture
-def fmu():
-    made = []
-
-    def make(name, **params):
-        f = FmuUnderTest(fmu_path(name), **params).initialize()
-        made.append(f)
-        return f
-
-    yield make
-    for f in made:
-        f.close()
 
 
 @pytest.mark.parametrize("switching", ["sign", "sat", "tanh"])

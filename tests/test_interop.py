@@ -3,7 +3,6 @@
 Each libcosim run is in its own process (orchestrator.interop)."""
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import zipfile

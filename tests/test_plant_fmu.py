@@ -8,7 +8,6 @@ import math
 
 import pytest
 
-from fmu_harness import FmuUnderTest, fmu_path
 
 RHO, L, NPRIME = 1026.0, 1.8, 0.00505
 N_UUD = 0.5 * RHO * L ** 3 * NPRIME          # 15.11 kg/rad
@@ -18,17 +17,9 @@ OUTS = ("psi", "r", "U", "delta", "u_bow", "tau_act", "tau_dist")
 
 
 @pytest.fixture
-def plant():
-    instances = []
-
-    def make(**params):
-        p = FmuUnderTest(fmu_path("Plant"), **{"A_d": 0.0, **params}).initialize()
-        instances.append(p)
-        return p
-
-    yield make
-    for p in instances:
-        p.close()
+def plant(fmu):
+    """Plant.fmu without the disturbance unless a test asks for it."""
+    return lambda **params: fmu("Plant", **{"A_d": 0.0, **params})
 
 
 def test_calculated_parameters_follow_the_parameter_table(plant):

@@ -11,17 +11,8 @@ OUTS = ("psi_d", "psi_d_dot", "psi_d_ddot", "U_cmd")
 
 
 @pytest.fixture
-def reference():
-    made = []
-
-    def make(**params):
-        f = FmuUnderTest(fmu_path("Reference"), **params).initialize()
-        made.append(f)
-        return f
-
-    yield make
-    for f in made:
-        f.close()
+def reference(fmu):
+    return lambda **params: fmu("Reference", **params)
 
 
 def test_scenario2_steps_arrive_at_their_times(reference):
