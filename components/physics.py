@@ -7,7 +7,7 @@ Sign convention: positive rudder angle and positive bow command both give a posi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 
 def ssa(angle: float) -> float:
@@ -111,6 +111,3 @@ def require_range(name: str, value: float, lower: float = -math.inf, upper: floa
     if not lower <= value <= upper:
         raise ParameterError(name, value, valid or f"in [{lower}, {upper}]")
 
-
-def vehicle_field_names() -> tuple[str, ...]:
-    return tuple(f.name for f in fields(VehicleModel))

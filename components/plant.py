@@ -112,10 +112,6 @@ class YawPlant:
         self.x = x
         self.t = t + h
 
-    @property
-    def state(self) -> PlantState:
-        return PlantState(*self.x)
-
     def outputs(self) -> dict[str, float]:
         psi, r, U, delta, u_bow = self.x
         v = self.p.vehicle

@@ -172,10 +172,6 @@ class McapLogger:
         self._send_values()  # keep the order of values and messages
         self._send(b"L", record)
 
-    def flush(self) -> None:
-        self._send_values()
-        self.pipe.flush()
-
     def close(self) -> None:
         """Send what is left, end the writer's input, wait until the file is finished."""
         if self.closed:

@@ -13,6 +13,8 @@ import sys
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
+from components.physics import VehicleModel, bang_bang_time
+
 from .metrics import Metrics, fmt, run_metrics, table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,7 +22,8 @@ SCENARIO_FILES = [f"scenario{n}{v}" for n in (1, 2, 3) for v in ("", "_rudder", 
                  ["scenario3_paper_gains", "scenario3_refmodel"]
 WINDOWS = {"scenario1": (0.0, 80.0), "scenario2": (0.0, 80.0), "scenario3": (30.0, 80.0)}
 S2_STEPS = [(5.0, 20.0), (20.0, 35.0), (35.0, 50.0), (50.0, 65.0), (65.0, 80.0)]
-BANG_BANG_S3 = 6.0  # 2 sqrt(m33 * 90 deg / tau_max(0.4 m/s)), physics.md
+# The physical floor of the 90 deg turn at 0.4 m/s: bang-bang with all authority, no damping.
+BANG_BANG_S3 = bang_bang_time(VehicleModel().m33, math.radians(90), VehicleModel().tau_max(0.4))
 
 
 def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs: int = 2) -> dict[str, Path]:
@@ -129,7 +132,8 @@ def reproduce(out: Path, progress: bool = True) -> Path:
     for claim, paper, ours, ok in claims(m, logs):
         lines.append(f"| {claim} | {paper} | {ours} | {'yes' if ok else '**no**'} |")
     lines += ["", "## Beyond the paper: scenario 3 towards the bang-bang bound", "",
-              f"Bang-bang bound (no damping, full authority 8.65 N·m at 0.4 m/s): {BANG_BANG_S3:.1f} s. "
+              f"Bang-bang bound (no damping, full authority {VehicleModel().tau_max(0.4):.2f} N·m at 0.4 m/s): "
+              f"{BANG_BANG_S3:.1f} s. "
               f"SMC-CA: {s3_fmt(m['scenario3'])}; SMC-CA + reference model: {s3_fmt(rm)}.", ""]
     lines += ["## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures] + [""]
     (out / "summary.md").write_text("\n".join(lines))
