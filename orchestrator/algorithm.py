@@ -71,13 +71,6 @@ class Plan:
         copies = self.transfers[component]  # changed in place: the algorithm holds this list
         copies[:] = [(v, i, k) for (v, i, k) in copies if k != j] + [(constant(value), 0, j)]
 
-    def feed(self, name: str, t: float) -> None:
-        """Copy the current source values into a component's inputs and write them."""
-        dst = self.slaves[name].input_values
-        for values, i, j in self.transfers[name]:
-            dst[j] = values[i]
-        self.slaves[name].write_inputs(t)
-
 
 def constant(value: float):
     """A one-element array: a constant (an event's value) in a copy list."""
@@ -98,9 +91,9 @@ class Algorithm:
 
     def propagate(self, t: float) -> None:
         """Initialization: inputs from the current outputs, in stepping order."""
-        for name, slave in self.sequence:
-            self.plan.feed(name, t)
-            slave.read(t)
+        for name, copies, component, set_real, do_step, inputs, values, n, reads in self.calls:
+            _feed(name, copies, component, set_real, inputs, values, n, t)
+            _read(name, component, reads, t)
 
     def step(self, t: float, h: float) -> None:
         raise NotImplementedError

@@ -143,18 +143,6 @@ class Slave:
         return (self._component, self._set_real, self._do_step, self.input_vr, self.input_values,
                 self.n_inputs, self.reads())
 
-    def read(self, t: float) -> None:
-        for get, vr, n, values, fname in self.reads():
-            status = get(self._component, vr, n, values)
-            if status > 1:
-                raise FmiCallFailed(self.name, fname, status, t)
-
-    def write_inputs(self, t: float) -> None:
-        if self.n_inputs:
-            status = self._set_real(self._component, self.input_vr, self.n_inputs, self.input_values)
-            if status > 1:
-                raise FmiCallFailed(self.name, "fmi2SetReal", status, t)
-
     # --- tear-down --------------------------------------------------------------------------
     def close(self, terminate: bool) -> None:
         if not self.instantiated:
