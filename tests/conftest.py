@@ -1,6 +1,9 @@
 """Build the FMUs once per test session (only those out of date) before any test loads them."""
 from __future__ import annotations
 
+import os
+import sys
+
 import pytest
 
 import build_fmus
@@ -26,3 +29,20 @@ def fmu():
     yield make
     for instance in made:
         instance.close()
+
+
+_exit_status = 0
+
+
+def pytest_sessionfinish(session, exitstatus):
+    global _exit_status
+    _exit_status = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """After the report: leave without the interpreter's teardown, as `python -m orchestrator`
+    does. This process has loaded pythonfmu FMUs, and the teardown then aborts now and then
+    ("corrupted double-linked list") after every test has passed."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_exit_status)
