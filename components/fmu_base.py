@@ -20,6 +20,7 @@ from pythonfmu import Boolean, DefaultExperiment, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 from .physics import ParameterError, VehicleModel
+from .pythonfmu_workarounds import has_status_shim
 
 VERSION = "0.1.0"
 AUTHOR = "AUV heading co-simulation contributors"
@@ -173,19 +174,6 @@ STATUS_VARIABLE = "fmi_status"  # value reference 0 in every FMU here; the statu
 
 class FmuRefusal(RuntimeError):
     """Raised to make the FMI call fail after the reason has been logged (no status shim)."""
-
-
-def has_status_shim(resources: str | None) -> bool:
-    """True when build_fmus.py installed the status shim beside pythonfmu's binary.
-
-    With the shim, a refusal sets ``fmi_status`` and returns: the shim reports fmi2Error. Without
-    it, only a Python exception makes the call fail (pythonfmu reports fmi2Fatal, and mishandles
-    the references of an instance that raised, so the shim is the path to rely on).
-    """
-    if not resources:
-        return False
-    binaries = Path(resources).parent / "binaries"
-    return any((binaries / platform / "pythonfmu-export.so").is_file() for platform in ("linux64",))
 
 
 class AuvSlave(Fmi2Slave):

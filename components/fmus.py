@@ -4,6 +4,7 @@ step. The physics and control laws live in the model modules, not here.
 """
 from __future__ import annotations
 
+from . import FMU_NAMES
 from .allocation import AllocatorParameters, QPAllocator, RudderOnlyAllocator, RudderOnlyParameters
 from .fmu_base import (AuvSlave, calculated, inp, local, nominal_model, nominal_model_variables, out,
                        param)
@@ -251,4 +252,4 @@ class Reference(AuvSlave):
         self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = self.model.step(t, h)
 
 
-ALL_FMUS = (Plant, SMC, Allocator, RudderAllocator, PID, Reference)
+ALL_FMUS = tuple(globals()[name] for name in FMU_NAMES)

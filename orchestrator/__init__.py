@@ -1,13 +1,35 @@
-"""A fixed-step co-simulation master on fmpy, in libcosim's roles:
+"""A generic fixed-step co-simulation master on fmpy, in libcosim's roles.
 
-- ``system``     the system-structure file (SSP-like JSON) and its schema check;
-- ``validate``   checks against the FMUs' model descriptions, before anything is instantiated;
-- ``execution``  one run: instantiate, initialize, step, clean up (the one obvious path);
-- ``algorithm``  how components step (Gauss-Seidel, Jacobi) and how values move (the plan);
-- ``observers``  who records (the MCAP log, the progress bar);
-- ``manipulators`` who changes inputs over time (the system file's events);
-- ``slave``      one FMU instance behind preallocated value arrays;
-- ``mcap_tools`` reading logs back, and recovering a killed run's log;
-- ``cli``        ``python -m orchestrator``.
+    import orchestrator
+    result = orchestrator.simulate("ssp/scenario3.json", parameters={"controller.lambda": 2.0})
+    result["plant.psi"], result.time, result.to_pandas()
+
+Subpackages (docs/architecture.md has the map):
+
+- ``systems``  the system files: data model, reading (JSON, SSP 1.0), checks against the FMUs;
+- ``master``   execution, algorithm, slave, observers, manipulators, result;
+- ``records``  the MCAP log (writer process), reading logs back, recovering a killed run's log;
+- ``export``   SSP archives, container FMUs, running other masters (libcosim) for comparison;
+- ``api``      ``simulate``, ``load``, ``check``;  ``cli``  ``python -m orchestrator``.
+
+It knows nothing about the models it runs; FMU builders plug in through an entry point
+(``builders``).
 """
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+# Loaded on first use, so that the log writer process (``python -m orchestrator.records.logwriter``)
+# starts without importing fmpy and numpy.
+_EXPORTS = {
+    "simulate": "api", "load": "api", "check": "api", "ALL": "api",
+    "System": "systems.model", "InvalidSystem": "errors", "RunFailed": "errors",
+    "Result": "master.result", "Execution": "master.execution", "Observer": "master.observers",
+    "Observable": "master.observers", "Recorder": "master.observers", "Manipulator": "master.manipulators",
+}
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module 'orchestrator' has no attribute {name!r}")

@@ -25,8 +25,8 @@ sys.path.insert(0, str(ROOT))
 
 import build_fmus  # noqa: E402
 from orchestrator.cli import main as orchestrator  # noqa: E402
-from orchestrator.interop import in_subprocess  # noqa: E402
-from orchestrator.mcap_tools import read_channels  # noqa: E402
+from orchestrator.export.interop import in_subprocess  # noqa: E402
+from orchestrator.records.logs import read_channels  # noqa: E402
 
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
 

@@ -1,9 +1,6 @@
 """Build the FMUs once per test session (only those out of date) before any test loads them."""
 from __future__ import annotations
 
-import os
-import sys
-
 import pytest
 
 import build_fmus
@@ -40,9 +37,7 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 def pytest_unconfigure(config):
-    """After the report: leave without the interpreter's teardown, as `python -m orchestrator`
-    does. This process has loaded pythonfmu FMUs, and the teardown then aborts now and then
-    ("corrupted double-linked list") after every test has passed."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(_exit_status)
+    """After the report: leave as `python -m orchestrator` does (orchestrator/lifecycle.py says
+    why: this process has loaded pythonfmu FMUs)."""
+    from orchestrator.lifecycle import leave
+    leave(_exit_status)

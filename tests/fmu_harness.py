@@ -1,12 +1,12 @@
-"""Drive one built FMU through fmpy, by variable name, for component-level tests."""
+"""Drive one built FMU by variable name, for component-level tests, through the orchestrator's own
+FMU driver (orchestrator.master.slave.Slave): one driver for the master and the tests."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from fmpy import calloc, extract, free, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy import extract, read_model_description
+
+from orchestrator.master.slave import Slave
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_DIR = ROOT / "fmus"
@@ -20,50 +20,31 @@ def fmu_path(name: str) -> Path:
 class FmuUnderTest:
     """One instance of an FMU: ``set`` before ``initialize``, then ``step`` and ``get``.
 
-    Log messages the FMU sends are kept in ``messages`` as (status, text).
+    Log messages the FMU sends are kept in ``messages`` as (status, text); ``fmu`` is the fmpy
+    FMU2Slave, for tests that make FMI calls of their own.
     """
 
     def __init__(self, path: Path | str, instance_name: str = "uut", **parameters):
         path = Path(path)
         self.md = read_model_description(str(path))
-        if path not in _extracted:
+        if path not in _extracted:  # one folder per FMU for the whole session, as the master does
             _extracted[path] = extract(str(path))
         self.unzipdir = _extracted[path]
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.messages: list[tuple[int, str]] = []
-
-        def logger(env, name, status, category, message):
-            self.messages.append((status, message.decode(errors="replace")))
-
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        self._callbacks = logging_callbacks(logger)  # kept alive as long as the instance
-        self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
+        self.slave = Slave(instance_name, path, self.md, self.unzipdir,
+                           lambda component, status, text: self.messages.append((status, text)))
+        self.fmu = self.slave.fmu
         self.fmu.setupExperiment(startTime=0.0)
         self.t = 0.0
         self.set(**parameters)
 
     def set(self, **values) -> None:
         for name, value in values.items():
-            v = self.vars[name]
-            if v.type == "Real":
-                self.fmu.setReal([v.valueReference], [float(value)])
-            elif v.type == "Integer":
-                self.fmu.setInteger([v.valueReference], [int(value)])
-            elif v.type == "Boolean":
-                self.fmu.setBoolean([v.valueReference], [bool(value)])
-            else:
-                self.fmu.setString([v.valueReference], [str(value)])
+            self.slave.set(name, value, time=self.t)
 
     def get(self, name: str):
-        v = self.vars[name]
-        getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
-                  "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}[v.type]
-        value = getter([v.valueReference])[0]
-        if v.type == "Boolean":
-            return bool(value)
-        return value.decode() if isinstance(value, bytes) else value
+        return self.slave.get(name)
 
     def initialize(self) -> "FmuUnderTest":
         self.fmu.enterInitializationMode()
@@ -85,15 +66,6 @@ class FmuUnderTest:
 
     def close(self) -> None:
         try:
-            self.fmu.terminate()
-        except FMICallException:
+            self.slave.close(terminate=True)
+        except Exception:  # an instance that refused cannot terminate; it is freed all the same
             pass
-        self.fmu.freeInstance()
-
-
-def logging_callbacks(logger) -> fmi2CallbackFunctions:
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    return callbacks

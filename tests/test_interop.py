@@ -1,6 +1,6 @@
 """Third-party tools run what this project makes: libcosim, fmu-manipulation-toolbox, fmpy.
 
-Each libcosim run is in its own process (orchestrator.interop)."""
+Each libcosim run is in its own process (orchestrator.export.interop)."""
 from __future__ import annotations
 
 import subprocess
@@ -17,8 +17,8 @@ from mcap.reader import make_reader
 import build_fmus
 from fmu_harness import FMU_DIR, ROOT
 from orchestrator.cli import main
-from orchestrator.interop import in_subprocess
-from orchestrator.mcap_tools import read_channels
+from orchestrator.export.interop import in_subprocess
+from orchestrator.records.logs import read_channels
 
 pytest.importorskip("libcosimpy")
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"

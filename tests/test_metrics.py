@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.metrics import (error_integrals, fraction, integral, overshoot, rise_time,
+from auv_study.metrics import (error_integrals, fraction, integral, overshoot, rise_time,
                                   settling_time, total_variation, parse_window)
 
 T = np.linspace(0.0, 40.0, 40001)

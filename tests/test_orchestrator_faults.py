@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 
 from fmu_harness import FMU_DIR, ROOT
 from orchestrator.cli import main
-from orchestrator.mcap_tools import info, read_channels
+from orchestrator.records.logs import info, read_channels
 
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
 
@@ -53,7 +53,7 @@ def test_an_fmu_failing_at_5_s_leaves_a_readable_log_up_to_5_s(tmp_path, capsys)
 
 
 def test_an_exception_in_the_master_leaves_a_readable_log(tmp_path, capsys, monkeypatch):
-    from orchestrator import algorithm
+    from orchestrator.master import algorithm
 
     original = algorithm.GaussSeidel.step
 

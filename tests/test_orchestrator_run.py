@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 
 from fmu_harness import FMU_DIR, ROOT
 from orchestrator.cli import main
-from orchestrator.mcap_tools import info, read_channels
+from orchestrator.records.logs import info, read_channels
 
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
 N_UUD = 0.5 * 1026.0 * 1.8 ** 3 * 0.00505
@@ -57,7 +57,7 @@ def test_log_reads_back_with_crcs_and_holds_every_step_of_every_component(runs):
 def test_schemas_carry_units_and_descriptions(runs):
     with open(runs["gs"], "rb") as f:
         summary = make_reader(f).get_summary()
-    schema = next(s for s in summary.schemas.values() if s.name == "auv.plant")
+    schema = next(s for s in summary.schemas.values() if s.name == "cosim.plant")
     props = json.loads(schema.data)["properties"]
     assert props["psi"]["unit"] == "rad" and props["psi"]["type"] == "number"
     assert props["tau_act"]["unit"] == "N.m" and props["psi"]["description"]

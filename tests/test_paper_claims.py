@@ -1,4 +1,5 @@
-"""The paper's claims (with physics.md's numbers) as tests on real runs, read from the MCAP logs."""
+"""The paper's claims (auv_study/paper.py, with the tolerances of docs/results.md) as tests on
+real runs, read from the MCAP logs."""
 from __future__ import annotations
 
 import math
@@ -6,14 +7,15 @@ import math
 import numpy as np
 import pytest
 
+import orchestrator
+from auv_study import paper
+from auv_study.__main__ import main
+from auv_study.metrics import run_metrics
 from fmu_harness import ROOT
-from orchestrator.cli import main
-from orchestrator.mcap_tools import read_channels
-from orchestrator.metrics import run_metrics
+from orchestrator.records.logs import read_channels
 
 NAMES = ("scenario1", "scenario1_pid", "scenario2", "scenario2_rudder", "scenario3", "scenario3_rudder",
          "scenario3_refmodel")
-S2_STEPS = [(5.0, 20.0), (20.0, 35.0), (35.0, 50.0), (50.0, 65.0), (65.0, 80.0)]
 
 
 @pytest.fixture(scope="module")
@@ -22,51 +24,54 @@ def logs(tmp_path_factory):
     out = {}
     for name in NAMES:
         out[name] = d / f"{name}.mcap"
-        assert main(["run", str(ROOT / "ssp" / f"{name}.json"), "-o", str(out[name]), "-q"]) == 0
+        result = orchestrator.simulate(ROOT / "ssp" / f"{name}.json", output=out[name], record=None)
+        assert result.completed, result.reason
     return out
 
 
 def test_s1_smc_ca_settles_in_about_5_s_without_overshoot_or_steady_error(logs):
     m = run_metrics(logs["scenario1"])
-    assert m.settling_1deg_s <= 5.5
-    assert m.overshoot_pct <= 2.0
-    assert abs(m.steady_mean_deg) < 0.1
+    assert m.settling_1deg_s <= paper.S1_SETTLING_MAX_S
+    assert m.overshoot_pct <= paper.NO_OVERSHOOT_MAX_PCT
+    assert abs(m.steady_mean_deg) < paper.S1_STEADY_MEAN_MAX_DEG
 
 
 def test_s1_pid_oscillates_by_about_4_deg(logs):
-    assert run_metrics(logs["scenario1_pid"]).steady_p2p_deg >= 3.0
+    assert run_metrics(logs["scenario1_pid"]).steady_p2p_deg >= paper.S1_PID_RIPPLE_MIN_DEG
 
 
 def test_s1_bow_thruster_dominates_at_low_speed_and_fades_after_the_speed_doubles(logs):
-    assert run_metrics(logs["scenario1"], (10.0, 40.0)).bow_share_before >= 0.9
-    assert run_metrics(logs["scenario1"], (50.0, 80.0)).bow_share_after <= 0.1
+    assert run_metrics(logs["scenario1"], paper.S1_WINDOW_LOW_SPEED).bow_share_before >= paper.BOW_SHARE_LOW_SPEED_MIN
+    assert run_metrics(logs["scenario1"], paper.S1_WINDOW_HIGH_SPEED).bow_share_after <= paper.BOW_SHARE_HIGH_SPEED_MAX
 
 
 def test_s2_smc_ca_overshoot_stays_within_the_disturbance_ripple_at_every_step(logs):
-    for window in S2_STEPS:
-        assert run_metrics(logs["scenario2"], window).overshoot_pct <= 8.0, window
+    for window in paper.S2_STEPS:
+        assert run_metrics(logs["scenario2"], window).overshoot_pct <= paper.S2_OVERSHOOT_MAX_PCT, window
 
 
 def test_s2_rudder_only_sits_at_its_limit(logs):
-    assert run_metrics(logs["scenario2_rudder"]).sat_rudder >= 0.2
+    assert run_metrics(logs["scenario2_rudder"]).sat_rudder >= paper.S2_RUDDER_SATURATED_MIN
 
 
 def test_s3_both_actuators_saturate_together_within_3_s_of_the_turn(logs):
     p = {k: np.asarray(v) for k, v in read_channels(logs["scenario3"], ["/plant"])["/plant"].items()}
-    turn = (p["t"] >= 30.0) & (p["t"] <= 33.0)
-    assert np.any(turn & (p["delta"] <= math.radians(-29.0)) & (p["u_bow"] <= -0.9))
+    a, b = paper.S3_SATURATION_WINDOW
+    turn = (p["t"] >= a) & (p["t"] <= b)
+    assert np.any(turn & (p["delta"] <= math.radians(paper.S3_SATURATED_RUDDER_DEG))
+                  & (p["u_bow"] <= paper.S3_SATURATED_BOW))
 
 
 def test_s3_settles_within_10_s_and_the_rudder_alone_takes_1_3_times_as_long(logs):
-    ca = run_metrics(logs["scenario3"], (30.0, 80.0))
-    rudder = run_metrics(logs["scenario3_rudder"], (30.0, 80.0))
-    assert ca.settling_1deg_s <= 10.0
-    assert rudder.settling_1deg_s >= 1.3 * ca.settling_1deg_s
+    ca = run_metrics(logs["scenario3"], paper.WINDOWS["scenario3"])
+    rudder = run_metrics(logs["scenario3_rudder"], paper.WINDOWS["scenario3"])
+    assert ca.settling_1deg_s <= paper.S3_SETTLING_MAX_S
+    assert rudder.settling_1deg_s >= paper.S3_RUDDER_SLOWER_FACTOR * ca.settling_1deg_s
 
 
 def test_s3_with_the_reference_model_approaches_the_bang_bang_bound_without_chattering(logs):
-    ca = run_metrics(logs["scenario3"], (30.0, 80.0))
-    ref = run_metrics(logs["scenario3_refmodel"], (30.0, 80.0))
+    ca = run_metrics(logs["scenario3"], paper.WINDOWS["scenario3"])
+    ref = run_metrics(logs["scenario3_refmodel"], paper.WINDOWS["scenario3"])
     bound = 2 * math.sqrt(50.0 * math.radians(90) / (15.1 * 0.16 * math.radians(30) + 14 * math.exp(-0.64)))
     assert bound == pytest.approx(6.0, abs=0.05)
     assert bound <= ref.settling_1deg_s < 0.8 * ca.settling_1deg_s

@@ -1,8 +1,8 @@
-"""`orchestrator reproduce` end to end: every run, the figures, the tables and the claims."""
+"""`python -m auv_study reproduce` end to end: every run, the figures, the tables and the claims."""
 from __future__ import annotations
 
-from orchestrator.cli import main
-from orchestrator.reproduce import SCENARIO_FILES
+from auv_study.__main__ import main
+from auv_study.reproduce import SCENARIO_FILES
 
 
 def test_reproduce_writes_runs_figures_and_a_summary_with_every_claim(tmp_path, capsys):

@@ -3,7 +3,8 @@ JSON description generated from the system file (its SSP import drops parameter 
 
 Inside the container each component is an FMU named after its instance (``plant.fmu``, ...); its
 links are the system's connections, its start values the system's parameters, and its outputs the
-loop's main signals, named ``<component>.<variable>`` when two components share a name.
+system's ``output.signals`` (default: every output of every component), each named after its
+variable, or ``<component>.<variable>`` where two components have an output of the same name.
 """
 from __future__ import annotations
 
@@ -16,11 +17,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .system import System
-
-MAIN_SIGNALS = [("plant", "psi"), ("reference", "psi_d"), ("plant", "delta"), ("plant", "u_bow"),
-                ("controller", "tau_c"), ("plant", "r"), ("plant", "U"), ("plant", "tau_act"),
-                ("allocator", "delta_cmd"), ("allocator", "u_bow_cmd")]
+from ..systems.model import System
 
 
 def _start_value(component: str, name: str, value):
@@ -36,11 +33,17 @@ def _start_value(component: str, name: str, value):
 
 
 def description(system: System, mds: dict) -> dict:
-    names = {c.name for c in system.components}
-    outputs = []
-    for comp, var in MAIN_SIGNALS:
-        if comp in names and any(v.name == var for v in mds[comp].modelVariables):
-            outputs.append([f"{comp}.fmu", var, var])
+    chosen = []
+    for c in system.components:
+        for v in mds[c.name].modelVariables:
+            wanted = (v.causality == "output" if not system.signals else
+                      f"{c.name}.{v.name}" in system.signals or f"{c.name}.*" in system.signals)
+            if wanted and v.type in ("Real", "Integer", "Boolean"):
+                chosen.append((c.name, v.name))
+    counts: dict[str, int] = {}
+    for _, var in chosen:
+        counts[var] = counts.get(var, 0) + 1
+    outputs = [[f"{comp}.fmu", var, var if counts[var] == 1 else f"{comp}.{var}"] for comp, var in chosen]
     return {
         "name": "container.fmu",
         "step_size": system.step,

@@ -18,8 +18,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .errors import Problems
-from .system import Component, Connection, Endpoint, System
+from ..errors import Problems
+from .model import Component, Connection, Endpoint, System
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .mcap_tools import metadata, read_channels
-from .metrics import controller_label, wrap
+from orchestrator.records.logs import metadata, read_channels
+from components.physics import ssa
+
+from .metrics import controller_label, speed_change_time
 
 DEG = 180.0 / math.pi
 COLORS = {"SMC-CA": "#1f77b4", "SMC rudder-only": "#2ca02c", "PID-CA": "#d62728",
@@ -33,8 +35,8 @@ class Run:
 
     def speed_change(self) -> float | None:
         ref = self.data["/reference"]
-        k = np.nonzero(np.abs(np.diff(ref["U_cmd"])) > 1e-12)[0]
-        return float(ref["t"][k[0] + 1]) if len(k) else None
+        t = speed_change_time(ref["t"], ref["U_cmd"])
+        return t if math.isfinite(t) else None
 
 
 def _mark_speed(ax, runs, label: bool) -> None:
@@ -83,7 +85,7 @@ def plot_scenario(runs: list[Run], out_dir: Path) -> list[Path]:
     # Heading error
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for r in runs:
-        e = wrap(r.data["/plant"]["psi"] - r.data["/reference"]["psi_d"]) * DEG
+        e = ssa(r.data["/plant"]["psi"] - r.data["/reference"]["psi_d"]) * DEG
         ax.plot(r.data["/plant"]["t"], e, color=r.color, lw=1.2, label=r.label)
     ax.axhspan(-1, 1, color="0.85", alpha=0.6, lw=0, label="±1° band")
     _mark_speed(ax, runs, True)

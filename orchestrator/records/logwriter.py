@@ -1,4 +1,4 @@
-"""The MCAP writer, in a process of its own: ``python -m orchestrator.logwriter`` reads frames on
+"""The MCAP writer, in a process of its own: ``python -m orchestrator.records.logwriter`` reads frames on
 its standard input and writes the log file.
 
 Encoding JSON and writing MCAP cost more than stepping the FMUs; here they run on the other core,

@@ -1,4 +1,4 @@
-"""Who records: the MCAP log of every variable at every step, and the progress bar.
+"""The MCAP log, an observer of the run: every variable of every component at every step.
 
 MCAP layout (opens in Foxglove or Lichtblick; plot by message path, e.g. ``/plant.psi``):
 - one channel per component, ``/<component>``, JSON messages, a ``jsonschema`` schema giving each
@@ -26,9 +26,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from .errors import RunFailed
+from ..errors import RunFailed
+from ..master.observers import Observable, Observer
+from ..status import Status
 from .logwriter import frame
-LOG_LEVELS = {0: 2, 1: 3, 2: 3, 3: 4, 4: 5, 5: 2}  # FMI status -> Foxglove Log level
+
+# FMI status -> Foxglove Log level (1 debug, 2 info, 3 warning, 4 error, 5 fatal)
+LOG_LEVELS = {Status.OK: 2, Status.WARNING: 3, Status.DISCARD: 3, Status.ERROR: 4, Status.FATAL: 5,
+              Status.PENDING: 2}
 SEND_BYTES, SEND_SECONDS = 1 << 16, 0.25
 _STAMP = struct.Struct("<q")
 
@@ -56,18 +61,18 @@ def tool_versions() -> dict[str, str]:
     return out
 
 
-class McapLogger:
+class McapLogger(Observer):
     """The master's side of the log: starts the writer process and feeds it; every method is safe
-    to call after a fault, and ``close`` always is (it returns when the file is finished)."""
+    to call after a fault, and ``finished`` always is (it returns when the file is finished)."""
 
     def __init__(self, path: Path, flush_interval: float = 1.0, signals: list[str] | None = None):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.flush_interval = flush_interval
-        self.signals = signals
+        self.signals_ = signals
         self._errors = tempfile.TemporaryFile()
         # Started now, so that its imports overlap the FMUs' instantiation.
-        self.process = subprocess.Popen([sys.executable, "-m", "orchestrator.logwriter"], stdin=subprocess.PIPE,
+        self.process = subprocess.Popen([sys.executable, "-m", "orchestrator.records.logwriter"], stdin=subprocess.PIPE,
                                         stdout=subprocess.PIPE, stderr=self._errors)
         self.pipe = self.process.stdin
         self.messages = 0
@@ -81,10 +86,17 @@ class McapLogger:
         self.closed = False
         self.writer_report: dict = {}
 
-    def _selected(self, component: str) -> list[str] | None:
-        if not self.signals:
+    def signals(self) -> set[str] | None:
+        if not self.signals_:
             return None
-        chosen = [s.split(".", 1)[1] for s in self.signals if s.split(".", 1)[0] == component]
+        if any(s.endswith(".*") for s in self.signals_):  # a whole component: read it all
+            return None
+        return set(self.signals_)
+
+    def _selected(self, component: str) -> list[str] | None:
+        if not self.signals_:
+            return None
+        chosen = [s.split(".", 1)[1] for s in self.signals_ if s.split(".", 1)[0] == component]
         return None if "*" in chosen else chosen
 
     def _send(self, kind: bytes, payload: bytes) -> None:
@@ -107,33 +119,31 @@ class McapLogger:
         text = self._errors.read().decode(errors="replace").strip()
         return text.splitlines()[-1] if text else f"exit code {self.process.poll()}"
 
-    def started(self, execution) -> None:
-        system = execution.system
+    def started(self, run: Observable) -> None:
+        system = run.system
         channels = []
-        for name, slave in execution.slaves.items():
-            lg = slave.logged
-            variables = [[v.name, v.type, v.unit, v.description, v.causality]
-                         for v in lg["Real"] + lg["Integer"] + lg["Boolean"]]
+        for name, view in run.components.items():
+            variables = [[v.name, v.type, v.unit, v.description, v.causality] for v in view.variables]
             selected = self._selected(name)
             if selected is None or selected:
                 self.channels_per_step += 1
-            channels.append({"topic": f"/{name}", "title": name, "schema": f"auv.{name}", "variables": variables,
+            channels.append({"topic": f"/{name}", "title": name, "schema": f"cosim.{name}", "variables": variables,
                              "selected": selected,
-                             "metadata": {"fmu": str(slave.fmu_path), "guid": slave.md.guid}})
-            self._arrays += [slave.real_values, slave.int_values, slave.bool_values]
+                             "metadata": {"fmu": str(view.fmu_path), "guid": view.model_description.guid}})
+            self._arrays += list(view.arrays)
         self._send_json(b"S", {"path": str(self.path), "flush_interval": self.flush_interval, "channels": channels})
         self.started_ = True
         self._metadata("run", {
             "system": str(system.path), "system_sha256": system.sha256, "name": system.name,
-            "algorithm": execution.algorithm.name, "order": ",".join(n for n, _ in execution.algorithm.sequence),
+            "algorithm": run.algorithm, "order": ",".join(run.order),
             "start": repr(system.start), "stop": repr(system.stop), "step": repr(system.step),
-            "overrides": json.dumps(execution.overrides, sort_keys=True),
+            "overrides": json.dumps(system.overrides, sort_keys=True, default=str),
             **{f"version.{k}": v for k, v in tool_versions().items()},
         })
-        for name, slave in execution.slaves.items():
-            md = slave.md
-            self._metadata(f"fmu/{name}", {"path": str(slave.fmu_path), "guid": md.guid,
-                                          "sha256": sha256_file(slave.fmu_path), "modelName": md.modelName,
+        for name, view in run.components.items():
+            md = view.model_description
+            self._metadata(f"fmu/{name}", {"path": str(view.fmu_path), "guid": md.guid,
+                                          "sha256": sha256_file(view.fmu_path), "modelName": md.modelName,
                                           "generationTool": md.generationTool or "", "version": md.version or ""})
         if system.source_text:
             self._send_json(b"A", {"name": system.path.name, "media_type": "application/json",
@@ -142,13 +152,14 @@ class McapLogger:
             self._send(b"L", payload)
         self._pending_logs.clear()
 
+    def initialized(self, run: Observable) -> None:
+        for name, view in run.components.items():
+            self._metadata(f"parameters/{name}", view.parameters())
+
     def _metadata(self, name: str, data: dict[str, str]) -> None:
         self._send_json(b"M", {"name": name, "data": data})
 
-    def parameters(self, name: str, values: dict[str, str]) -> None:
-        self._metadata(f"parameters/{name}", values)
-
-    def stepped(self, t: float) -> None:
+    def stepped(self, k: int, t: float) -> None:
         buf = self._buffer
         buf += _STAMP.pack(ns(t))
         for values in self._arrays:
@@ -157,7 +168,7 @@ class McapLogger:
         if len(buf) >= SEND_BYTES or time.monotonic() - self._last_send >= SEND_SECONDS:
             self._send_values()
 
-    def log(self, component: str, status: int, message: str, t: float) -> None:
+    def logged(self, component: str, status: int, message: str, t: float) -> None:
         if self.closed:
             return
         stamp = ns(t)
@@ -171,6 +182,14 @@ class McapLogger:
             return
         self._send_values()  # keep the order of values and messages
         self._send(b"L", record)
+
+    def finished(self, result) -> None:
+        """Finish the file; a writer that failed fails the run (its log is not whole)."""
+        try:
+            self.close()
+        finally:
+            result.messages = self.messages
+            result.output = self.path
 
     def close(self) -> None:
         """Send what is left, end the writer's input, wait until the file is finished."""
@@ -192,24 +211,3 @@ class McapLogger:
         written = self.writer_report.get("messages", 0)
         if self.started_ and written != self.messages:
             raise RunFailed(f"the log writer wrote {written} messages of {self.messages}")
-
-
-class Progress:
-    """A progress bar on a terminal (tqdm, stderr); nothing otherwise."""
-
-    def __init__(self, total: int, label: str, enabled: bool | None = None):
-        enabled = sys.stderr.isatty() if enabled is None else enabled
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-            self.bar = tqdm(total=total, desc=label, unit="step", mininterval=0.2, leave=False)
-        self.every = max(1, total // 200)
-
-    def stepped(self, k: int) -> None:
-        if self.bar is not None and k % self.every == 0:
-            self.bar.n = k
-            self.bar.refresh()
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()

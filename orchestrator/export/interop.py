@@ -1,12 +1,12 @@
 """Run the FMUs and exported systems in libcosim (DNV's Open Simulation Platform, via libcosimpy).
 
-Each run goes in a child process (``python -m orchestrator.interop ...``): libcosim loads the
+Each run goes in a child process (``python -m orchestrator.export.interop ...``): libcosim loads the
 pythonfmu FMUs into its own process, and one process that ran many executions crashed at exit
 now and then (ecosystem.md). The child writes the sampled series to an ``.npz`` file and prints
 its timing as JSON.
 
-    python -m orchestrator.interop system SYSTEM.ssp --stop 80 --step 0.01 --var plant.psi -o out.npz
-    python -m orchestrator.interop fmu Plant.fmu --stop 1 --step 0.01 -o out.npz
+    python -m orchestrator.export.interop system SYSTEM.ssp --stop 80 --step 0.01 --var plant.psi -o out.npz
+    python -m orchestrator.export.interop fmu Plant.fmu --stop 1 --step 0.01 -o out.npz
 """
 from __future__ import annotations
 
@@ -92,7 +92,7 @@ def run_fmu(fmu: Path, stop: float, step: float) -> tuple[dict, float]:
 
 def in_subprocess(args: list[str], out: Path, timeout: float = 600) -> tuple[dict, dict]:
     """Run this module in a child process; return the series and its report."""
-    r = subprocess.run([sys.executable, "-m", "orchestrator.interop", *args, "-o", str(out)],
+    r = subprocess.run([sys.executable, "-m", "orchestrator.export.interop", *args, "-o", str(out)],
                        capture_output=True, text=True, timeout=timeout)
     if r.returncode != 0:
         raise RuntimeError(f"libcosim run failed ({r.returncode}): {r.stderr.strip()[-3000:]}")
@@ -102,7 +102,7 @@ def in_subprocess(args: list[str], out: Path, timeout: float = 600) -> tuple[dic
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m orchestrator.interop")
+    p = argparse.ArgumentParser(prog="python -m orchestrator.export.interop")
     sub = p.add_subparsers(dest="what", required=True)
     s = sub.add_parser("system")
     s.add_argument("file", type=Path)

@@ -1,93 +1,23 @@
-"""The system-structure description: read a ``ssp/*.json`` file into plain dataclasses.
+"""Read a system file (``ssp/*.json``, SSP-like; or an SSP 1.0 ``.ssp``/``.ssd``) into a ``System``.
 
 Syntax and schema errors are reported here, each naming the file and the JSON path; the checks
 that need the FMUs' model descriptions are in ``validate.py``.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import jsonschema
 
-from .errors import Problems
+from ..errors import Problems
+from .model import Component, Connection, Endpoint, Event, System
 
 SCHEMA_PATH = Path(__file__).with_name("system.schema.json")
 ALGORITHMS = ("gauss-seidel", "jacobi")
-
-
-@dataclass
-class Component:
-    name: str
-    fmu: Path                       # resolved against the system file's folder
-    fmu_text: str                   # as written, for messages
-    parameters: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Endpoint:
-    component: str
-    variable: str
-
-    @classmethod
-    def parse(cls, text: str) -> "Endpoint":
-        component, variable = text.split(".", 1)
-        return cls(component, variable)
-
-    def __str__(self) -> str:
-        return f"{self.component}.{self.variable}"
-
-
-@dataclass(frozen=True)
-class Connection:
-    start: Endpoint
-    end: Endpoint
-    index: int                      # position in the file, for messages
-
-
-@dataclass(frozen=True)
-class Event:
-    target: Endpoint
-    at: float
-    value: float
-    index: int
-
-
-@dataclass
-class System:
-    path: Path
-    name: str
-    components: list[Component]
-    connections: list[Connection]
-    start: float
-    stop: float
-    step: float
-    algorithm: str = "gauss-seidel"
-    order: list[str] | None = None
-    events: list[Event] = field(default_factory=list)
-    mcap: Path | None = None
-    signals: list[str] | None = None
-    flush_interval: float = 1.0
-    source_text: str = ""
-
-    def component(self, name: str) -> Component:
-        return next(c for c in self.components if c.name == name)
-
-    @property
-    def sha256(self) -> str:
-        return hashlib.sha256(self.source_text.encode()).hexdigest()
-
-    @property
-    def steps(self) -> int:
-        return int(round((self.stop - self.start) / self.step))
-
-    def output_path(self) -> Path:
-        return self.mcap or Path("runs") / f"{self.name}.mcap"
 
 
 @lru_cache(maxsize=1)
@@ -103,7 +33,7 @@ def json_path(parts) -> str:
 
 
 def load(path: str | Path) -> System:
-    """Read and schema-check a system file; raise ``Problems`` listing every error found."""
+    """Read and schema-check a system file; raise ``InvalidSystem`` listing every error found."""
     path = Path(path)
     problems = Problems(path)
     if not path.is_file():
@@ -166,8 +96,9 @@ def _number(value) -> float:
     return float(value) if not isinstance(value, str) else {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}[value]
 
 
-def parse_assignment(text: str) -> tuple[Endpoint, Any]:
-    """``comp.var=value`` from the command line; the value is read as JSON if it parses."""
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """``comp.var=value`` from the command line -> ("comp.var", value); the value is read as JSON
+    if it parses, else kept as text."""
     if "=" not in text or "." not in text.split("=", 1)[0]:
         raise ValueError(f"--set {text!r}: expected component.variable=value, e.g. controller.lambda=2")
     target, raw = text.split("=", 1)
@@ -175,4 +106,4 @@ def parse_assignment(text: str) -> tuple[Endpoint, Any]:
         value = json.loads(raw)
     except json.JSONDecodeError:
         value = raw
-    return Endpoint.parse(target.strip()), value
+    return target.strip(), value

@@ -1,53 +1,53 @@
-"""``python -m orchestrator reproduce``: every scenario with every controller, the figures, the
+"""``python -m auv_study reproduce``: every scenario with every controller, the figures, the
 metrics tables and the paper's claims checked against the runs.
 
-The runs go two at a time in their own processes (pythonfmu FMUs share one interpreter per
-process; two cores, two processes).
+The runs go two at a time in worker processes (pythonfmu FMUs share one interpreter per process;
+two cores, two processes), each through ``orchestrator.simulate`` with its MCAP log.
 """
 from __future__ import annotations
 
 import json
 import math
-import subprocess
+import multiprocessing
 import sys
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from components.physics import VehicleModel, bang_bang_time
+from components.physics import VehicleModel
 
+from . import paper
 from .metrics import Metrics, fmt, run_metrics, table
+from .paper import BANG_BANG_S3, S2_STEPS, WINDOWS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO_FILES = [f"scenario{n}{v}" for n in (1, 2, 3) for v in ("", "_rudder", "_pid")] + \
                  ["scenario3_paper_gains", "scenario3_refmodel"]
-WINDOWS = {"scenario1": (0.0, 80.0), "scenario2": (0.0, 80.0), "scenario3": (30.0, 80.0)}
-S2_STEPS = [(5.0, 20.0), (20.0, 35.0), (35.0, 50.0), (50.0, 65.0), (65.0, 80.0)]
-# The physical floor of the 90 deg turn at 0.4 m/s: bang-bang with all authority, no damping.
-BANG_BANG_S3 = bang_bang_time(VehicleModel().m33, math.radians(90), VehicleModel().tau_max(0.4))
 
 
-def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs: int = 2) -> dict[str, Path]:
+def _run(system_file: str, log: str) -> str:
+    import orchestrator
+    result = orchestrator.simulate(system_file, output=log, record=None, build=False)
+    if not result.completed:
+        raise RuntimeError(f"{Path(system_file).stem}: run failed: {result.reason}")
+    return system_file
+
+
+def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs: int = 2,
+            names=SCENARIO_FILES) -> dict[str, Path]:
     import build_fmus
 
     build_fmus.build(ROOT / "fmus", quiet=True)  # once, before the runs start in parallel
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    logs = {name: runs_dir / f"{name}.mcap" for name in SCENARIO_FILES}
-
-    def one(name):
-        cmd = [sys.executable, "-m", "orchestrator", "run", str(ssp_dir / f"{name}.json"), "-o", str(logs[name]),
-               "-q", "--no-build"]
-        r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-        if r.returncode != 0:
-            raise RuntimeError(f"{name}: run failed ({r.returncode}): {r.stderr.strip()}")
-        return name
-
+    logs = {name: runs_dir / f"{name}.mcap" for name in names}
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(logs), desc="reproduce", unit="run", file=sys.stderr)
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        for future in as_completed([pool.submit(one, n) for n in logs]):
+    # fork: the workers end with os._exit, past pythonfmu's interpreter teardown (docs/interop.md)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+        futures = [pool.submit(_run, str(ssp_dir / f"{n}.json"), str(logs[n])) for n in logs]
+        for future in as_completed(futures):
             future.result()
             if bar is not None:
                 bar.update(1)
@@ -58,47 +58,48 @@ def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs
 
 def claims(m: dict[str, Metrics], logs: dict[str, Path]) -> list[tuple[str, str, str, bool]]:
     """(claim, what the paper says, what the runs give, reproduced?)."""
-    from .mcap_tools import read_channels
     import numpy as np
+    from orchestrator.records.logs import read_channels
+    p_ = paper
 
     out = []
     s1, s1p = m["scenario1"], m["scenario1_pid"]
     out.append(("S1: SMC-CA settles within 1° in about 5 s", "≈ 5 s",
-                f"{s1.settling_1deg_s:.2f} s", s1.settling_1deg_s <= 5.5))
+                f"{s1.settling_1deg_s:.2f} s", s1.settling_1deg_s <= p_.S1_SETTLING_MAX_S))
     out.append(("S1: SMC-CA has no steady error and no overshoot", "zero steady error",
                 f"mean {s1.steady_mean_deg:+.3f}°, overshoot {s1.overshoot_pct:.1f} %",
-                abs(s1.steady_mean_deg) < 0.1 and s1.overshoot_pct <= 2.0))
+                abs(s1.steady_mean_deg) < p_.S1_STEADY_MEAN_MAX_DEG and s1.overshoot_pct <= p_.NO_OVERSHOOT_MAX_PCT))
     out.append(("S1: PID oscillates about ±4°", "±4°, not decaying",
-                f"{s1p.steady_p2p_deg:.1f}° peak to peak (±{s1p.steady_p2p_deg / 2:.1f}°)", s1p.steady_p2p_deg >= 3.0))
-    b_low = run_metrics(logs["scenario1"], (10.0, 40.0)).bow_share_before
-    b_high = run_metrics(logs["scenario1"], (50.0, 80.0)).bow_share_after
+                f"{s1p.steady_p2p_deg:.1f}° peak to peak (±{s1p.steady_p2p_deg / 2:.1f}°)", s1p.steady_p2p_deg >= p_.S1_PID_RIPPLE_MIN_DEG))
+    b_low = run_metrics(logs["scenario1"], p_.S1_WINDOW_LOW_SPEED).bow_share_before
+    b_high = run_metrics(logs["scenario1"], p_.S1_WINDOW_HIGH_SPEED).bow_share_after
     out.append(("S1: bow thruster dominant at 0.4 m/s, near zero after the speed doubles", "dominant / ≈ 0",
-                f"{b_low:.0%} of the moment at 10-40 s, {b_high:.0%} at 50-80 s", b_low >= 0.9 and b_high <= 0.1))
+                f"{b_low:.0%} of the moment at 10-40 s, {b_high:.0%} at 50-80 s", b_low >= p_.BOW_SHARE_LOW_SPEED_MIN and b_high <= p_.BOW_SHARE_HIGH_SPEED_MAX))
     steps = [run_metrics(logs["scenario2"], w).overshoot_pct for w in S2_STEPS]
     out.append(("S2: SMC-CA tracks each step without overshoot", "no overshoot",
                 f"overshoot {', '.join(f'{x:.1f}' for x in steps)} % (disturbance ripple ≈ 5 % of 10°)",
-                max(steps) <= 8.0))
+                max(steps) <= p_.S2_OVERSHOOT_MAX_PCT))
     r2 = m["scenario2_rudder"]
     out.append(("S2: rudder-only SMC pins the rudder at its limit", "at ±30° repeatedly",
-                f"rudder saturated {r2.sat_rudder:.0%} of the time", r2.sat_rudder >= 0.2))
+                f"rudder saturated {r2.sat_rudder:.0%} of the time", r2.sat_rudder >= p_.S2_RUDDER_SATURATED_MIN))
     p = {k: np.asarray(v) for k, v in read_channels(logs["scenario3"], ["/plant"])["/plant"].items()}
-    turn = (p["t"] >= 30.0) & (p["t"] <= 33.0)
-    together = turn & (p["delta"] <= math.radians(-29.0)) & (p["u_bow"] <= -0.9)
+    turn = (p["t"] >= p_.S3_SATURATION_WINDOW[0]) & (p["t"] <= p_.S3_SATURATION_WINDOW[1])
+    together = turn & (p["delta"] <= math.radians(p_.S3_SATURATED_RUDDER_DEG)) & (p["u_bow"] <= p_.S3_SATURATED_BOW)
     out.append(("S3: rudder and bow thruster saturate together at the turn", "−30° and −1 together",
                 f"δ ≤ −29° and u_bow ≤ −0.9 together for {np.count_nonzero(together) * 0.01:.2f} s "
                 f"(commands at both limits {m['scenario3'].both_commands_saturated * window_length('scenario3'):.2f} s)",
                 bool(np.any(together))))
     s3, s3r = m["scenario3"], m["scenario3_rudder"]
     out.append(("S3: SMC-CA settles in about 8 s after the 90° step", "≈ 8 s",
-                f"{s3.settling_1deg_s:.2f} s (1° band)", s3.settling_1deg_s <= 8.5))
+                f"{s3.settling_1deg_s:.2f} s (1° band)", s3.settling_1deg_s <= p_.S3_SETTLING_PAPER_S))
     out.append(("S3: allocation is faster than the rudder alone", "faster",
                 f"rudder-only {s3r.settling_1deg_s:.2f} s = {s3r.settling_1deg_s / s3.settling_1deg_s:.2f} × SMC-CA",
-                s3r.settling_1deg_s >= 1.3 * s3.settling_1deg_s))
+                s3r.settling_1deg_s >= p_.S3_RUDDER_SLOWER_FACTOR * s3.settling_1deg_s))
     pg = m["scenario3_paper_gains"]
     out.append(("The paper's gains λ=50, K=3, φ=0.01 give these results", "as above",
                 ("S3 never settles" if math.isinf(pg.settling_1deg_s) else f"S3 settles in {pg.settling_1deg_s:.1f} s")
                 + f"; mean error over the last 16 s {pg.steady_mean_deg:+.1f}°",
-                pg.settling_1deg_s <= 10.0))
+                pg.settling_1deg_s <= p_.PAPER_GAINS_SETTLING_MAX_S))
     return out
 
 
@@ -112,7 +113,7 @@ def reproduce(out: Path, progress: bool = True) -> Path:
     figures += plot([logs["scenario3"], logs["scenario3_paper_gains"]], out / "figures", group="scenario3_paper_gains")
 
     lines = ["# Reproduction of the paper's comparison", "",
-             "Generated by `python -m orchestrator reproduce`; every number is read from the MCAP logs in "
+             "Generated by `python -m auv_study reproduce`; every number is read from the MCAP logs in "
              "`runs/`. Windows: scenario 1 and 2 the whole run, scenario 3 from the turn at 30 s.", ""]
     for scenario in ("scenario1", "scenario2", "scenario3"):
         names = [n for n in SCENARIO_FILES if n.split("_")[0] == scenario]

@@ -1,4 +1,5 @@
-"""Performance metrics of a heading run (physics.md's definitions), from the MCAP log alone.
+"""Performance metrics of a heading run (docs/metrics.md's definitions), from its log or its
+in-memory recording.
 
 The functions on arrays are plain and tested on signals with known answers; ``run_metrics`` reads
 a log and applies them over one time window, the same window for every controller.
@@ -11,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from components.physics import VehicleModel, ssa
+from components.plant import PlantParameters
+
 DEG = 180.0 / math.pi
 SATURATION_FRACTION = 0.98  # |u| >= 98 % of the limit counts as saturated
-
-
-def wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+_NOMINAL, _PLANT = VehicleModel(), PlantParameters()
 
 
 def integral(t, y) -> float:
@@ -152,11 +153,12 @@ def compute(data: dict, meta: dict, window: tuple[float, float] | None = None) -
     w = (t >= a - 1e-9) & ((t < b - 1e-9) | (b >= t[-1] - 1e-9))
     tw = t[w]
     psi, psi_d = np.asarray(plant["psi"])[w], np.asarray(ref["psi_d"])[w]
-    e = wrap(psi - psi_d)
+    e = ssa(psi - psi_d)
     p = {k: float(v) for k, v in meta.get("parameters/plant", {}).items() if _is_number(v)}
-    delta_max, bow_max = p.get("delta_max", math.radians(30)), p.get("u_bow_max", 1.0)
-    delta_rate, bow_rate = p.get("delta_rate_max", math.radians(60)), p.get("u_bow_rate_max", 2.0)
-    period = p.get("T_d", 8.0)
+    delta_max, bow_max = p.get("delta_max", _NOMINAL.delta_max), p.get("u_bow_max", _NOMINAL.u_bow_max)
+    delta_rate = p.get("delta_rate_max", _NOMINAL.delta_rate_max)
+    bow_rate = p.get("u_bow_rate_max", _NOMINAL.u_bow_rate_max)
+    period = p.get("T_d", _PLANT.T_d)
     final = psi_d[-1]
     initial = psi[0]
     step = final - initial
@@ -171,7 +173,7 @@ def compute(data: dict, meta: dict, window: tuple[float, float] | None = None) -
     sat_r = np.abs(delta) >= SATURATION_FRACTION * delta_max
     sat_b = np.abs(u_bow) >= SATURATION_FRACTION * bow_max
     tau_c = np.asarray(alloc["tau_c"])[w]
-    speed_change = _speed_change(ref, t)
+    speed_change = speed_change_time(ref["t"], ref["U_cmd"])
     ints = error_integrals(tw, e)
     return Metrics(
         name=meta.get("run", {}).get("name", ""), controller=controller_label(meta), window=(a, b),
@@ -197,10 +199,10 @@ def compute(data: dict, meta: dict, window: tuple[float, float] | None = None) -
     )
 
 
-def _speed_change(ref, t) -> float:
-    u = np.asarray(ref["U_cmd"])
-    k = np.nonzero(np.abs(np.diff(u)) > 1e-12)[0]
-    return float(ref["t"][k[0] + 1]) if len(k) else math.inf
+def speed_change_time(t, U_cmd) -> float:
+    """Time of the first change of the commanded speed; inf if it never changes."""
+    k = np.nonzero(np.abs(np.diff(np.asarray(U_cmd))) > 1e-12)[0]
+    return float(np.asarray(t)[k[0] + 1]) if len(k) else math.inf
 
 
 def _is_number(text: str) -> bool:
@@ -212,8 +214,25 @@ def _is_number(text: str) -> bool:
 
 
 def run_metrics(path: Path, window: tuple[float, float] | None = None) -> Metrics:
-    from .mcap_tools import metadata, read_channels
+    from orchestrator.records.logs import metadata, read_channels
     return compute(read_channels(path), metadata(path), window)
+
+
+def result_channels(result) -> tuple[dict, dict]:
+    """An in-memory ``orchestrator.Result`` as ``compute`` takes it: channels and metadata."""
+    data: dict[str, dict] = {}
+    for name, values in result.signals.items():
+        comp, var = name.split(".", 1)
+        data.setdefault(f"/{comp}", {"t": result.time})[var] = values
+    meta = {}
+    for name, value in result.parameters.items():
+        comp, var = name.split(".", 1)
+        meta.setdefault(f"parameters/{comp}", {})[var] = value
+    return data, meta
+
+
+def result_metrics(result, window: tuple[float, float] | None = None) -> Metrics:
+    return compute(*result_channels(result), window)
 
 
 def parse_window(text: str) -> tuple[float, float]:

@@ -7,22 +7,18 @@ on.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from functools import lru_cache
 from pathlib import Path
 
 from fmpy import read_model_description
 
-from .errors import Problems, nearest
-from .system import System
+from ..builders import build_hint
+from ..errors import Problems, nearest
+from .model import Endpoint, System
 
-FMU_NAMES_WE_BUILD = ("Plant", "SMC", "Allocator", "RudderAllocator", "PID", "Reference")
 _PYTHON_TYPES = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,),
                  "Enumeration": (int,)}
-
-
-def build_hint(fmu: Path) -> str:
-    if fmu.stem in FMU_NAMES_WE_BUILD:
-        return "build it with `python build_fmus.py` (or let `orchestrator run` build it)"
-    return "check the path, which is relative to the system file"
 
 
 def read_descriptions(system: System, problems: Problems) -> dict:
@@ -37,7 +33,7 @@ def read_descriptions(system: System, problems: Problems) -> dict:
             problems.error(f"{where}.fmu", f"FMU not found: {comp.fmu}; {build_hint(comp.fmu)}")
             continue
         try:
-            md = read_model_description(str(comp.fmu), validate=False)
+            md = model_description(comp.fmu)
         except Exception as err:  # a broken archive or XML: say which and why
             problems.error(f"{where}.fmu", f"cannot read the model description of {comp.fmu}: {err}")
             continue
@@ -48,12 +44,25 @@ def read_descriptions(system: System, problems: Problems) -> dict:
     return descriptions
 
 
+def model_description(fmu: Path):
+    """The FMU's model description, read once per file version (campaigns check thousands of
+    systems that share a few FMUs)."""
+    st = fmu.stat()
+    return _model_description(str(fmu), st.st_mtime_ns, st.st_size)
+
+
+@lru_cache(maxsize=64)
+def _model_description(path: str, mtime_ns: int, size: int):
+    return read_model_description(path, validate=False)
+
+
 def variables(md) -> dict:
     return {v.name: v for v in md.modelVariables}
 
 
-def check(system: System) -> tuple[dict, Problems]:
-    """Return the model descriptions by component and the problems found (errors raise)."""
+def check(system: System) -> tuple[System, Problems]:
+    """Check ``system`` against its FMUs; return it with the model descriptions attached
+    (``descriptions``, ``checked``) and the warnings. Errors raise ``InvalidSystem``."""
     problems = Problems(system.path)
     _check_experiment(system, problems)
     mds = read_descriptions(system, problems)
@@ -107,7 +116,7 @@ def check(system: System) -> tuple[dict, Problems]:
         for pname, value in comp.parameters.items():
             _check_value(problems, f"$.components[{i}].parameters.{pname}", comp.name, table, pname, value)
         unconnected = [v.name for v in table.values()
-                       if v.causality == "input" and all(e.end != _ep(comp.name, v.name) for e in system.connections)]
+                       if v.causality == "input" and all(e.end != Endpoint(comp.name, v.name) for e in system.connections)]
         if unconnected:
             problems.warning(comp.name, f"inputs not connected (they keep their start values): {', '.join(unconnected)}")
 
@@ -137,12 +146,7 @@ def check(system: System) -> tuple[dict, Problems]:
             elif var != "*" and comp in var_tables and var not in var_tables[comp]:
                 problems.error(f"$.output.signals[{k}]", f"{comp} has no variable '{var}'{nearest(var, var_tables[comp])}")
     problems.raise_if_any()
-    return mds, problems
-
-
-def _ep(component, variable):
-    from .system import Endpoint
-    return Endpoint(component, variable)
+    return replace(system, descriptions=mds, checked=True, warnings=tuple(problems.warnings)), problems
 
 
 def _check_experiment(system: System, problems: Problems) -> None:

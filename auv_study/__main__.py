@@ -1,0 +1,91 @@
+"""``python -m auv_study COMMAND``: metrics and figures of heading runs, and the paper's comparison."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_FAILED, EXIT_INVALID = 1, 2
+
+
+def cmd_metrics(args) -> int:
+    from .metrics import parse_window, run_metrics, table
+
+    try:
+        window = parse_window(args.window) if args.window else None
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
+    results = []
+    for path in args.files:
+        try:
+            results.append(run_metrics(Path(path), window))
+        except KeyError as err:
+            print(f"error: {path}: the log has no channel or variable {err} that the metrics need "
+                  f"(a heading-loop run logs /plant, /reference, /allocator)", file=sys.stderr)
+            return EXIT_INVALID
+        except Exception as err:
+            print(f"error: {path}: cannot read the log ({type(err).__name__}: {err})", file=sys.stderr)
+            return EXIT_INVALID
+    if args.json:
+        print(json.dumps([r.as_dict() for r in results], indent=1, default=str))
+    else:
+        print(table(results))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from .plotting import plot
+
+    try:
+        written = plot([Path(f) for f in args.files], Path(args.output))
+    except Exception as err:
+        print(f"error: cannot plot ({type(err).__name__}: {err})", file=sys.stderr)
+        return EXIT_INVALID
+    for path in written:
+        print(path)
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    try:
+        summary = reproduce(Path(args.output), progress=sys.stderr.isatty())
+    except RuntimeError as err:
+        print(f"failed: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"wrote {summary} and the figures beside it")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m auv_study",
+                                description="The AUV heading loop: metrics, figures, the paper's comparison.")
+    sub = p.add_subparsers(dest="command", required=True)
+    met = sub.add_parser("metrics", help="settling time, overshoot, IAE, effort, saturation ... of runs")
+    met.add_argument("files", nargs="+", metavar="RUN.mcap")
+    met.add_argument("--window", metavar="A:B", help="time window in s (default: the whole run)")
+    met.add_argument("--json", action="store_true")
+    met.set_defaults(func=cmd_metrics)
+
+    plo = sub.add_parser("plot", help="the paper's figures of one or more runs, overlaid per scenario")
+    plo.add_argument("files", nargs="+", metavar="RUN.mcap")
+    plo.add_argument("-o", "--output", required=True, metavar="DIR")
+    plo.set_defaults(func=cmd_plot)
+
+    rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")
+    rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR")
+    rep.set_defaults(func=cmd_reproduce)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    from orchestrator.lifecycle import leave
+    leave(main())

@@ -1,0 +1,96 @@
+"""The Python API: ``simulate`` a system, the one obvious path from a file to data (as FMPy's
+``simulate_fmu`` is for one FMU), and ``load``/``check`` for callers that keep a system.
+
+    import orchestrator
+    result = orchestrator.simulate("ssp/scenario3.json", parameters={"controller.lambda": 2.0})
+    result["plant.psi"], result.time, result.completed
+
+Everything the command line does goes through here.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from .builders import ensure_fmus
+from .master.execution import Execution
+from .master.observers import Observer, Progress, Recorder
+from .master.result import EXIT_FAILED, EXIT_INTERRUPTED, Result
+from .systems import check as _check
+from .systems import load as _load
+from .systems.model import System
+
+ALL = "all"
+
+
+def load(path: str | Path) -> System:
+    """Read and schema-check a system file (.json, .ssp, .ssd); raises ``InvalidSystem``."""
+    return _load(path)
+
+
+def check(system: System | str | Path, build: bool = False) -> System:
+    """The system checked against its FMUs (``InvalidSystem`` if it cannot run), with the model
+    descriptions attached so that ``simulate`` does not read them again. ``build`` first builds
+    the FMUs a registered builder knows, if they are missing or out of date."""
+    if not isinstance(system, System):
+        system = _load(system)
+    if system.checked:
+        return system
+    if build:
+        ensure_fmus([c.fmu for c in system.components],
+                    announce=lambda text: print(text, file=sys.stderr))
+    return _check(system)[0]
+
+
+def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | None = None,
+             stop_time: float | None = None, step: float | None = None, algorithm: str | None = None,
+             record: str | Iterable[str] | None = ALL, output: str | Path | None = None,
+             observers: Iterable[Observer] = (), manipulators=(), progress: bool = False,
+             build: bool = True, handle_signals: bool | None = None) -> Result:
+    """Run ``system`` (a path or a loaded ``System``) and return its ``Result``.
+
+    parameters  ``{"component.variable": value}`` start values, on top of the file's
+    stop_time, step, algorithm   override the experiment ("gauss-seidel" or "jacobi")
+    record      "all" (every input, output and local), a list of ``component.variable``, or None
+    output      write the MCAP log there, as ``python -m orchestrator run`` does
+    observers, manipulators      more of them (see orchestrator.master)
+    progress    a progress bar on stderr
+    build       build missing or outdated FMUs that a registered builder knows (unchecked systems)
+    handle_signals  SIGINT/SIGTERM stop the run cleanly (default: when called in the main thread)
+
+    Invalid input raises ``InvalidSystem`` before anything runs. A fault during the run does not
+    raise: the result says ``completed=False`` with the reason and the CLI's exit code.
+    """
+    if not isinstance(system, System):
+        system = _load(system)
+    system = system.with_parameters(parameters or {}).with_experiment(stop=stop_time, step=step,
+                                                                       algorithm=algorithm)
+    system = check(system, build=build)
+    watchers: list[Observer] = []
+    if output is not None:
+        from .records.mcap_logger import McapLogger
+        watchers.append(McapLogger(Path(output), system.flush_interval, system.signals))
+    if record:
+        watchers.append(Recorder(None if record == ALL else list(record)))
+    if progress:
+        watchers.append(Progress(enabled=None))
+    watchers += list(observers)
+    execution = Execution(system, watchers, manipulators, warnings=system.warnings)
+    if handle_signals is None:
+        handle_signals = threading.current_thread() is threading.main_thread()
+    if not handle_signals:
+        return execution.run()
+
+    def on_signal(signum, frame):
+        name = signal.Signals(signum).name
+        execution.request_stop(f"{name} received", EXIT_INTERRUPTED if signum == signal.SIGINT else EXIT_FAILED)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return execution.run()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)

@@ -1,0 +1,63 @@
+"""FMU builders: projects that can build the FMUs a system file names, when they are missing.
+
+The master knows no FMU of its own. A project that builds FMUs from source registers a builder
+under the entry-point group ``orchestrator.fmu_builders`` (see pyproject.toml); a builder is an
+object with
+
+    names() -> iterable of FMU file stems it builds (e.g. "Plant" for Plant.fmu)
+    outdated(folder: Path, names) -> list of those missing or older than their sources
+    build(folder: Path, names, quiet: bool) -> None
+
+``run`` asks the builders for every ``.fmu`` of the system whose stem one of them knows.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib.metadata import entry_points
+from pathlib import Path
+
+GROUP = "orchestrator.fmu_builders"
+
+
+@lru_cache(maxsize=1)
+def builders() -> tuple:
+    found = []
+    for ep in entry_points(group=GROUP):
+        try:
+            found.append(ep.load())
+        except Exception:  # a broken plug-in must not stop runs of FMUs it does not build
+            continue
+    return tuple(found)
+
+
+def builder_for(fmu: Path):
+    """The builder that knows ``fmu``'s stem, or None."""
+    if fmu.suffix != ".fmu":
+        return None
+    return next((b for b in builders() if fmu.stem in tuple(b.names())), None)
+
+
+def build_hint(fmu: Path) -> str:
+    """What to do about a missing FMU."""
+    if builder_for(fmu) is not None:
+        return "build it with `python build_fmus.py` (or let `orchestrator run` build it)"
+    return "check the path, which is relative to the system file"
+
+
+def ensure_fmus(fmus: list[Path], announce=None) -> None:
+    """Build the FMUs in ``fmus`` that a builder knows and that are missing or out of date."""
+    todo: dict[tuple[int, Path], list[str]] = {}
+    by_id = {}
+    for fmu in fmus:
+        b = builder_for(fmu)
+        if b is not None:
+            by_id[id(b)] = b
+            todo.setdefault((id(b), fmu.parent), []).append(fmu.stem)
+    for (key, folder), names in todo.items():
+        b = by_id[key]
+        names = list(dict.fromkeys(names))
+        stale = b.outdated(folder, names)
+        if stale:
+            if announce is not None:
+                announce(f"building {', '.join(stale)} into {folder}")
+            b.build(folder, stale, quiet=True)

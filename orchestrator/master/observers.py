@@ -1,0 +1,184 @@
+"""Who watches a run (libcosim's observers). An observer sees an ``Observable`` -- names, units,
+causality and the value arrays it may read -- never the execution itself:
+
+    started(run)        after instantiation: what there is to see
+    initialized(run)    after initialization: parameters can be read (``run.parameters(name)``)
+    stepped(k, t)       after step k (k = 0: the initial values at the start time)
+    logged(component, status, message, t)   an FMU's or the master's log message
+    finished(result)    at the end, after a fault too; may mark the result failed
+
+``signals()`` says what an observer reads, so that nobody reads what nobody wants: None for every
+variable, else a set of ``component.variable`` names (empty: none). The MCAP log
+(records/mcap_logger.py), the in-memory ``Recorder`` and the ``Progress`` bar are observers.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..systems.model import System
+from .slave import VALUE_TYPES, Slave, Variable
+
+
+class ComponentView:
+    """What an observer may see of one component."""
+
+    def __init__(self, slave: Slave):
+        self.name = slave.name
+        self.fmu_path: Path = slave.fmu_path
+        self.model_description = slave.md
+        # The variables read every step, in the order of ``arrays``: Reals, Integers, Booleans.
+        self.variables: list[Variable] = [v for t in VALUE_TYPES for v in slave.read_variables[t]]
+        self.arrays = tuple(slave.values[t] for t in VALUE_TYPES)
+        self._slave = slave
+
+    def parameters(self) -> dict[str, str]:
+        """Every parameter's value as the FMU reports it (after initialization), as text."""
+        return self._slave.parameter_values()
+
+
+@dataclass
+class Observable:
+    system: System
+    algorithm: str
+    order: list[str]
+    steps: int
+    components: dict[str, ComponentView]
+
+
+class Observer:
+    def signals(self) -> set[str] | None:
+        return set()
+
+    def started(self, run: Observable) -> None:
+        pass
+
+    def initialized(self, run: Observable) -> None:
+        pass
+
+    def stepped(self, k: int, t: float) -> None:
+        pass
+
+    def logged(self, component: str, status: int, message: str, t: float) -> None:
+        pass
+
+    def finished(self, result) -> None:
+        pass
+
+
+def _numpy_view(array):
+    """A float64-convertible numpy view of a ctypes array (None when empty)."""
+    return np.ctypeslib.as_array(array) if len(array) else None
+
+
+class Recorder(Observer):
+    """Keeps signals in memory: every step's values in one preallocated float64 block.
+
+    ``select``: None for every Real, Integer and Boolean input, output and local; else an
+    iterable of ``component.variable`` names.
+    """
+
+    def __init__(self, select=None):
+        self.select = None if select is None else list(dict.fromkeys(select))
+        self.names: list[str] = []
+        self.units: dict[str, str | None] = {}
+        self.causality: dict[str, str] = {}
+        self._copies: list = []  # (numpy view of a value array, indices in it or None, rows)
+        self._data = np.empty((0, 0))
+        self._time = np.empty(0)
+        self._count = 0
+        self.parameters: dict[str, object] = {}
+
+    def signals(self) -> set[str] | None:
+        return None if self.select is None else set(self.select)
+
+    def started(self, run: Observable) -> None:
+        wanted = None if self.select is None else set(self.select)
+        if wanted is not None:
+            known = {f"{c}.{v.name}" for c, view in run.components.items() for v in view.variables}
+            missing = [n for n in self.select if n not in known]
+            if missing:
+                raise KeyError(f"cannot record {', '.join(missing)}: not an input, output or local "
+                               f"Real, Integer or Boolean variable of the system")
+        row = 0
+        for name, view in run.components.items():
+            offset = 0
+            for array in view.arrays:
+                vs = view.variables[offset:offset + len(array)]
+                offset += len(array)
+                picked = [i for i, v in enumerate(vs) if wanted is None or f"{name}.{v.name}" in wanted]
+                if not picked:
+                    continue
+                for i in picked:
+                    full = f"{name}.{vs[i].name}"
+                    self.names.append(full)
+                    self.units[full] = vs[i].unit
+                    self.causality[full] = vs[i].causality
+                index = None if len(picked) == len(vs) else np.asarray(picked)
+                self._copies.append((_numpy_view(array), index, slice(row, row + len(picked))))
+                row += len(picked)
+        if self.select is not None:  # the caller's order
+            order = {n: i for i, n in enumerate(self.names)}
+            self._order = [order[n] for n in self.select]
+        else:
+            self._order = None
+        self._data = np.empty((row, run.steps + 1))
+        self._time = np.empty(run.steps + 1)
+
+    def initialized(self, run: Observable) -> None:
+        self.parameters = {f"{name}.{k}": _typed(v) for name, view in run.components.items()
+                           for k, v in view.parameters().items()}
+
+    def stepped(self, k: int, t: float) -> None:
+        data = self._data
+        for view, index, rows in self._copies:
+            data[rows, k] = view if index is None else view[index]
+        self._time[k] = t
+        self._count = k + 1
+
+    def finished(self, result) -> None:
+        n = self._count
+        result.time = self._time[:n].copy()
+        names = self.names if self._order is None else [self.names[i] for i in self._order]
+        rows = range(len(self.names)) if self._order is None else self._order
+        result.signals = {name: self._data[r, :n].copy() for name, r in zip(names, rows)}
+        result.units = {n: self.units[n] for n in names}
+        result.causality = {n: self.causality[n] for n in names}
+        result.parameters = self.parameters
+        self._data = np.empty((0, 0))
+
+
+def _typed(text: str):
+    """A parameter's text as a number where it is one."""
+    try:
+        return float(text)
+    except ValueError:
+        return {"True": True, "False": False}.get(text, text)
+
+
+class Progress(Observer):
+    """A progress bar on a terminal (tqdm, stderr); nothing otherwise."""
+
+    def __init__(self, enabled: bool | None = None):
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.bar = None
+        self.every = 1
+
+    def started(self, run: Observable) -> None:
+        if self.enabled:
+            from tqdm import tqdm
+            self.bar = tqdm(total=run.steps, desc=run.system.name, unit="step", mininterval=0.2, leave=False)
+            self.every = max(1, run.steps // 200)
+
+    def stepped(self, k: int, t: float) -> None:
+        if self.bar is not None and k % self.every == 0:
+            self.bar.n = k
+            self.bar.refresh()
+
+    def finished(self, result) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

@@ -1,0 +1,225 @@
+"""One FMU instance as the master sees it: names resolved to value references once, values moved
+through preallocated ctypes arrays, every FMI status checked.
+
+Set-up and tear-down go through fmpy's public ``FMU2Slave`` methods. The stepping loop calls the
+loaded C functions directly (``FMU2Slave._functions``, fmpy's private table): fmpy's public
+``fmi2DoStep``/``getReal``/``setReal`` add a Python wrapper and build ctypes arrays on every call,
+which cost about a third of the loop. Tested with fmpy 0.3.32 (pinned in pyproject.toml); when the
+table is missing, the public methods are used, slower but the same.
+"""
+from __future__ import annotations
+
+import tempfile
+import shutil
+import atexit
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmpy import calloc, extract, free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                       fmi2Integer, fmi2Real, fmi2ValueReference)
+
+from ..errors import RunFailed
+from ..status import Status, failed
+
+RECORDABLE_CAUSALITIES = ("input", "output", "local")  # parameters are read once, after initialization
+VALUE_TYPES = ("Real", "Integer", "Boolean")
+
+
+class FmiCallFailed(RunFailed):
+    """An FMI call returned worse than a warning; names the component, the call and the time."""
+
+    def __init__(self, component: str, function: str, status: int, time: float):
+        self.component, self.function, self.status, self.time = component, function, status, time
+        super().__init__(f"{component}: {function} returned {Status.name_of(status)} at t = {time:g} s")
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    type: str
+    vr: int
+    causality: str
+    unit: str | None
+    description: str
+
+
+@dataclass(frozen=True)
+class Read:
+    """One fmi2Get* call of the loop: all variables of one type, into ``values``."""
+    function: object
+    refs: object
+    count: int
+    values: object
+    fmi_name: str
+
+
+class Slave:
+    """An instantiated FMU. ``values[type]`` hold the last values read of the ``read_variables``."""
+
+    def __init__(self, name: str, fmu: Path, md, unzipdir: str, log):
+        self.name = name
+        self.fmu_path = fmu
+        self.md = md
+        self._log = log  # log(component, fmi_status, text): the execution adds the time
+        self.variables = {v.name: Variable(v.name, v.type, v.valueReference, v.causality, v.unit,
+                                           v.description or "") for v in md.modelVariables}
+        self.read_all()
+        self.input_refs = self.input_values = None
+        self.n_inputs = 0
+
+        def logger(env, instance, status, category, message):
+            self._log(self.name, status, (message or b"").decode(errors="replace"))
+
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        try:
+            self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
+        except Exception:
+            raise RunFailed(f"{name}: fmi2Instantiate failed for {fmu}") from None
+        self.instantiated = True
+        self.component = self.fmu.component
+        raw = getattr(self.fmu, "_functions", None)
+        if raw is not None:
+            self._get = {"Real": raw["fmi2GetReal"], "Integer": raw["fmi2GetInteger"],
+                         "Boolean": raw["fmi2GetBoolean"]}
+            self.set_real, self.do_step = raw["fmi2SetReal"], raw["fmi2DoStep"]
+        else:  # an fmpy without the table: its public functions (they raise instead of returning)
+            self._get = {t: _status_of(getattr(self.fmu, f"fmi2Get{t}")) for t in VALUE_TYPES}
+            self.set_real, self.do_step = _status_of(self.fmu.fmi2SetReal), _status_of(self.fmu.fmi2DoStep)
+
+    # --- what is read every step ----------------------------------------------------------------
+    def read_all(self) -> None:
+        """Read every Real, Integer and Boolean input, output and local each step."""
+        self._choose([v for v in self.variables.values() if v.causality in RECORDABLE_CAUSALITIES])
+
+    def read_only(self, names) -> None:
+        """Read just these variables each step (the rest is of interest to nobody)."""
+        wanted = set(names)
+        self._choose([v for v in self.variables.values()
+                      if v.name in wanted and v.causality in RECORDABLE_CAUSALITIES])
+
+    def _choose(self, chosen: list[Variable]) -> None:
+        self.read_variables = {t: [v for v in chosen if v.type == t] for t in VALUE_TYPES}
+        self.refs, self.values = {}, {}
+        for t, ctype in zip(VALUE_TYPES, (fmi2Real, fmi2Integer, fmi2Boolean)):
+            vs = self.read_variables[t]
+            self.refs[t] = (fmi2ValueReference * len(vs))(*[v.vr for v in vs])
+            self.values[t] = (ctype * len(vs))()
+        self.real_index = {v.name: i for i, v in enumerate(self.read_variables["Real"])}
+
+    def reads(self) -> list[Read]:
+        return [Read(self._get[t], self.refs[t], len(self.values[t]), self.values[t], f"fmi2Get{t}")
+                for t in VALUE_TYPES if len(self.values[t])]
+
+    def connect_inputs(self, names: list[str]) -> None:
+        """The Real inputs the master writes every step, in this order, into ``input_values``."""
+        self.input_refs = (fmi2ValueReference * len(names))(*[self.variables[n].vr for n in names])
+        self.input_values = (fmi2Real * len(names))()
+        self.n_inputs = len(names)
+
+    # --- set-up -----------------------------------------------------------------------------
+    def call(self, method: str, *args, time: float = 0.0, **kwargs) -> None:
+        """A public fmpy method outside the loop; a failed status becomes ``FmiCallFailed``."""
+        try:
+            getattr(self.fmu, method)(*args, **kwargs)
+        except FMICallException as err:
+            raise FmiCallFailed(self.name, err.function, err.status, time) from None
+
+    def setup(self, start: float, stop: float) -> None:
+        self.call("setupExperiment", startTime=start, stopTime=stop, time=start)
+
+    def set(self, name: str, value, time: float = 0.0) -> None:
+        """Set one variable by name, converted to its FMI type."""
+        v = self.variables[name]
+        if v.type == "Real":
+            self.call("setReal", [v.vr], [float(value)], time=time)
+        elif v.type in ("Integer", "Enumeration"):
+            self.call("setInteger", [v.vr], [int(value)], time=time)
+        elif v.type == "Boolean":
+            self.call("setBoolean", [v.vr], [bool(value)], time=time)
+        else:
+            self.call("setString", [v.vr], [str(value)], time=time)
+
+    def set_start_values(self, values: dict) -> None:
+        for name, value in values.items():
+            self.set(name, value)
+
+    def get(self, name: str):
+        """The current value of one variable by name, as a Python value."""
+        v = self.variables[name]
+        kind = "Integer" if v.type == "Enumeration" else v.type
+        try:
+            value = getattr(self.fmu, f"get{kind}")([v.vr])[0]
+        except FMICallException as err:
+            raise FmiCallFailed(self.name, err.function, err.status, 0.0) from None
+        if v.type == "Boolean":
+            return bool(value)
+        return value.decode() if isinstance(value, bytes) else value
+
+    def parameter_values(self) -> dict[str, str]:
+        """Every parameter as the FMU reports it after initialization, as text."""
+        out = {}
+        for v in self.variables.values():
+            if v.causality in ("parameter", "calculatedParameter"):
+                value = self.get(v.name)
+                out[v.name] = value if isinstance(value, str) else repr(value)
+        return out
+
+    # --- tear-down --------------------------------------------------------------------------
+    def close(self, terminate: bool) -> None:
+        if not self.instantiated:
+            return
+        self.instantiated = False
+        try:
+            if terminate:
+                self.call("terminate")
+        finally:
+            self.fmu.freeInstance()
+
+
+def _status_of(public):
+    """fmpy's public FMI function as one that returns the status code instead of raising."""
+    def call(*args):
+        try:
+            return public(*args)
+        except FMICallException as err:
+            return err.status
+    return call
+
+
+# --- unpacked FMUs ----------------------------------------------------------------------------------
+_unpacked: dict[tuple, str] = {}
+_workdir: list[str] = []
+
+
+def unpacked(fmu: Path) -> str:
+    """The folder where ``fmu`` is unpacked, once per file version and process.
+
+    Runs in one process reuse it: a new folder per run would load another copy of each FMU's
+    shared libraries every time (pythonfmu's is never unloaded). Removed at exit (``cleanup``).
+    """
+    st = fmu.stat()
+    key = (str(fmu), st.st_mtime_ns, st.st_size)
+    folder = _unpacked.get(key)
+    if folder is None:
+        if not _workdir:
+            _workdir.append(tempfile.mkdtemp(prefix="orchestrator_fmus_"))
+        folder = extract(str(fmu), unzipdir=str(Path(_workdir[0]) / f"{len(_unpacked)}_{fmu.stem}"))
+        _unpacked[key] = folder
+    return folder
+
+
+@atexit.register
+def cleanup() -> None:
+    """Remove every unpacked FMU of this process (also called before an ``os._exit``)."""
+    for folder in _workdir:
+        shutil.rmtree(folder, ignore_errors=True)
+    _workdir.clear()
+    _unpacked.clear()
