@@ -1,4 +1,4 @@
-"""Performance metrics of a heading run (docs/metrics.md's definitions), from its log or its
+"""Performance metrics of a heading run (docs/physics-corrections.md's definitions), from its log or its
 in-memory recording.
 
 The functions on arrays are plain and tested on signals with known answers; ``run_metrics`` reads

@@ -11,7 +11,7 @@ WINDOWS = {"scenario1": (0.0, 80.0), "scenario2": (0.0, 80.0), "scenario3": (30.
 S2_STEPS = [(5.0, 20.0), (20.0, 35.0), (35.0, 50.0), (50.0, 65.0), (65.0, 80.0)]
 S1_WINDOW_LOW_SPEED, S1_WINDOW_HIGH_SPEED = (10.0, 40.0), (50.0, 80.0)
 
-# The claims with the tolerances physics.md gives them (docs/results.md restates them).
+# The claims with the tolerances docs/physics-corrections.md gives them (docs/results.md restates them).
 S1_SETTLING_MAX_S = 5.5            # "settles within 1 deg in about 5 s"
 S1_STEADY_MEAN_MAX_DEG = 0.1       # "no steady error"
 NO_OVERSHOOT_MAX_PCT = 2.0         # "no overshoot"

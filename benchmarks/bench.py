@@ -39,27 +39,24 @@ LABELS = {"a": "(a) orchestrator, full MCAP log", "b": "(b) orchestrator, no log
 
 # --- the variants, each run in its own process (--one) ------------------------------------------
 def load(stop: float):
-    from orchestrator.system import load as load_system
-    from orchestrator.validate import check
-    system = load_system(SCENARIO3)
-    system.stop = stop
-    mds, _ = check(system)
-    return system, mds
+    import orchestrator
+    return orchestrator.check(orchestrator.load(SCENARIO3).with_experiment(stop=stop))
 
 
 def variant_orchestrator(stop: float, log: bool, out: Path) -> dict:
-    """The loop, plus for (a) the wait at the end until the writer has finished the file."""
-    from orchestrator.execution import Execution
-    from orchestrator.observers import McapLogger
-    system, mds = load(stop)
-    logger = McapLogger(out) if log else None
-    execution = Execution(system, mds, logger)
-    result = execution.run()
+    """The loop through the public API, plus for (a) the wait at the end until the writer has
+    finished the file."""
+    import orchestrator
+    writers = []
+    if log:
+        from orchestrator.records.mcap_logger import McapLogger
+        writers.append(McapLogger(out))
+    result = orchestrator.simulate(load(stop), record=None, observers=writers)
     assert result.completed, result.reason
-    return {"loop_s": execution.timings["loop"] + (execution.timings["finish"] if log else 0.0),
-            "finish_s": execution.timings["finish"], "steps": result.steps, "messages": result.messages,
-            "writer_busy_s": logger.writer_report.get("busy_s", 0.0) if log else 0.0,
-            "writer_peak_rss_mb": logger.writer_report.get("peak_rss_mb", 0.0) if log else 0.0}
+    report = writers[0].writer_report if log else {}
+    return {"loop_s": result.timings["loop"] + (result.timings["finish"] if log else 0.0),
+            "finish_s": result.timings["finish"], "steps": result.steps, "messages": result.messages,
+            "writer_busy_s": report.get("busy_s", 0.0), "writer_peak_rss_mb": report.get("peak_rss_mb", 0.0)}
 
 
 def variant_fmpy_loop(stop: float) -> dict:
@@ -67,7 +64,8 @@ def variant_fmpy_loop(stop: float) -> dict:
     per FMU and step, on arrays made once, Gauss-Seidel in the orchestrator's order."""
     from fmpy import extract
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
-    system, mds = load(stop)
+    system = load(stop)
+    mds = system.descriptions
     tmp = tempfile.mkdtemp()
     fmus = {}
     for comp in system.components:
@@ -126,7 +124,7 @@ def variant_fmpy_loop(stop: float) -> dict:
 
 
 def variant_libcosim(stop: float, ssp: Path) -> dict:
-    from orchestrator.interop import in_subprocess
+    from orchestrator.export.interop import in_subprocess
     _, report = in_subprocess(["system", str(ssp), "--stop", str(stop), "--step", "0.01"],
                               Path(tempfile.mkdtemp()) / "out.npz", timeout=3600)
     return {"loop_s": report["wall_s"], "steps": int(round(stop / 0.01))}
@@ -140,7 +138,7 @@ def variant_models(stop: float, qp_times: list | None = None) -> dict:
     from components.reference import ReferenceGenerator, ReferenceParameters
     from components.smc import SlidingModeController
     ref = ReferenceGenerator(ReferenceParameters(heading_table_deg="0 30; 30 -60"))
-    plant = YawPlant(PlantParameters(VehicleModel(N_uud=0.5 * 1026 * 1.8 ** 3 * 0.00505)))
+    plant = YawPlant(PlantParameters())
     smc, alloc = SlidingModeController(), QPAllocator()
     if qp_times is not None:
         solve = alloc.solve_qp
@@ -165,9 +163,27 @@ def variant_models(stop: float, qp_times: list | None = None) -> dict:
     return {"loop_s": time.perf_counter() - t0, "steps": n}
 
 
+def api_loop(calls: int = 1000, stop: float = 0.5) -> dict:
+    """``calls`` simulate calls of a short run in one process: memory and time per call."""
+    import orchestrator
+    system = load(stop)
+    rss, per_call = [], []
+    for i in range(calls):
+        t = time.perf_counter()
+        result = orchestrator.simulate(system, record=["plant.psi"])
+        per_call.append(time.perf_counter() - t)
+        assert result.completed, result.reason
+        if i % 100 == 99:
+            rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    return {"calls": calls, "rss_mb": rss, "first_100_ms": statistics.mean(per_call[:100]) * 1e3,
+            "last_100_ms": statistics.mean(per_call[-100:]) * 1e3}
+
+
 def breakdown(stop: float, out: Path) -> dict:
     """Variant (a) with every phase timed (the timers themselves cost a little)."""
-    from orchestrator import observers, slave
+    from orchestrator.master.algorithm import ComponentStep
+    from orchestrator.master.slave import Read
+    from orchestrator.records.mcap_logger import McapLogger
     acc = defaultdict(float)
 
     def timed(key, fn):
@@ -178,21 +194,21 @@ def breakdown(stop: float, out: Path) -> dict:
             return result
         return wrapper
 
-    hot_path = slave.Slave.hot_path
+    made = ComponentStep.__post_init__
 
-    def timed_hot_path(self):
-        component, set_real, do_step, refs, values, n, reads = hot_path(self)
-        reads = [(timed("fmi2Get* (every variable)", get), vr, k, v, name) for get, vr, k, v, name in reads]
-        return (component, timed("fmi2SetReal", set_real), timed(f"fmi2DoStep {self.name}", do_step),
-                refs, values, n, reads)
-    slave.Slave.hot_path = timed_hot_path
-    observers.McapLogger.stepped = timed("log: values into the writer's pipe", observers.McapLogger.stepped)
+    def timed_component(self):
+        made(self)
+        self.set_real = timed("fmi2SetReal", self.set_real)
+        self.do_step = timed(f"fmi2DoStep {self.name}", self.do_step)
+        self.reads = [Read(timed("fmi2Get* (every variable)", r.function), r.refs, r.count, r.values, r.fmi_name)
+                      for r in self.reads]
+    ComponentStep.__post_init__ = timed_component
+    McapLogger.stepped = timed("log: values into the writer's pipe", McapLogger.stepped)
     r = variant_orchestrator(stop, True, out)
     phases = dict(acc)
     phases["log: waiting at the end for the writer"] = r["finish_s"]
     phases["master bookkeeping (copies, loop)"] = r["loop_s"] - sum(phases.values())
     return {"loop_s": r["loop_s"], "phases": phases, "messages": r["messages"], "writer_busy_s": r["writer_busy_s"]}
-    return {"loop_s": r["loop_s"], "phases": phases, "messages": r["messages"]}
 
 
 def one(args) -> None:
@@ -216,12 +232,15 @@ def one(args) -> None:
         r["qp_median_us"] = times[len(times) // 2] * 1e6
         r["qp_p99_us"] = times[int(len(times) * 0.99)] * 1e6
         r["qp_max_us"] = times[-1] * 1e6
+    elif args.one == "apiloop":
+        r = api_loop()
     elif args.one == "memory":
         r = variant_orchestrator(args.stop, True, out)
     r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(r))
     sys.stdout.flush()
-    os._exit(0)  # skip pythonfmu's teardown; the numbers are out
+    from orchestrator.lifecycle import leave
+    leave(0)  # the numbers are out (orchestrator/lifecycle.py says why not the normal exit)
 
 
 def child(variant: str, stop: float, ssp: Path) -> dict:
@@ -236,7 +255,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stop", type=float, default=400.0)
     p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--one", choices=VARIANTS + ("breakdown", "qp", "memory"), help=argparse.SUPPRESS)
+    p.add_argument("--one", choices=VARIANTS + ("breakdown", "qp", "memory", "apiloop"), help=argparse.SUPPRESS)
     p.add_argument("--ssp", default="", help=argparse.SUPPRESS)
     p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = p.parse_args()
@@ -304,12 +323,18 @@ def main() -> int:
           f"{args.stop:g} s: {growth:+.1f} MB; log writer: {short['writer_peak_rss_mb']:.1f} MB, "
           f"{long_['writer_peak_rss_mb']:.1f} MB: {writer_growth:+.1f} MB (target: within 20 MB: "
           f"{'met' if abs(growth) <= 20 and abs(writer_growth) <= 20 else 'NOT met'})")
+    loop = child("apiloop", args.stop, ssp)
+    print(f"API loop: {loop['calls']} orchestrator.simulate calls of a 0.5 s scenario3 in one process: peak RSS "
+          f"{loop['rss_mb'][0]:.1f} MB after 100, {loop['rss_mb'][-1]:.1f} MB after {loop['calls']} "
+          f"({(loop['rss_mb'][-1] - loop['rss_mb'][0]) / (loop['calls'] - 100) * 1024:.1f} kB per call); "
+          f"{loop['first_100_ms']:.1f} ms per call over the first 100, {loop['last_100_ms']:.1f} ms over the "
+          f"last 100 (ratio {loop['last_100_ms'] / loop['first_100_ms']:.2f})")
     print(f"\nMachine: {os.cpu_count()} cores, {platform.processor() or platform.machine()}, Python "
           f"{platform.python_version()}; " + ", ".join(f"{p} {version(p)}" for p in
                                                       ("fmpy", "pythonfmu", "piqp", "mcap", "numpy", "libcosimpy")))
     if args.json:
         args.json.write_text(json.dumps({"median_s": med, "samples": samples, "ratios": ratios, "breakdown": bd,
-                                         "qp": qp, "memory": {"short": short, "long": long_}}, indent=1))
+                                         "qp": qp, "memory": {"short": short, "long": long_}, "api_loop": loop}, indent=1))
     return 0
 
 

@@ -1,6 +1,6 @@
 """Control allocation: split the yaw moment tau_c between rudder and bow thruster.
 
-QP allocator (physics.md), in commands normalised by their amplitude limits, x = u / u_max:
+QP allocator (docs/physics-corrections.md), in commands normalised by their amplitude limits, x = u / u_max:
 
     minimise   W (B_n x - tau_c)^2 + x' Q x
     subject to max(-1, x_prev - dx_max) <= x <= min(1, x_prev + dx_max)

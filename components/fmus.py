@@ -8,13 +8,17 @@ from . import FMU_NAMES
 from .allocation import AllocatorParameters, QPAllocator, RudderOnlyAllocator, RudderOnlyParameters
 from .fmu_base import (AuvSlave, calculated, inp, local, nominal_model, nominal_model_variables, out,
                        param)
-from .physics import ParameterError, VehicleModel
+from .physics import (HULL_LENGTH, I_Z, N_RDOT, NPRIME_DELTA, RHO, ParameterError, VehicleModel,
+                      rudder_coefficient)
 from .pid import PIDController, PIDParameters
 from .plant import PlantParameters, PlantState, YawPlant
 from .reference import ReferenceGenerator, ReferenceModelParameters, ReferenceParameters
 from .smc import SMCParameters, SlidingModeController
 
-_V = VehicleModel()
+# The models' defaults, written once in their dataclasses.
+_V, _P, _X = VehicleModel(), PlantParameters(), PlantState()
+_SMC, _PID, _QP, _RUDDER = SMCParameters(), PIDParameters(), AllocatorParameters(), RudderOnlyParameters()
+_REF, _REFMODEL = ReferenceParameters(), ReferenceModelParameters()
 
 # Inputs of both heading controllers (the PID takes the same ones, so the two are interchangeable).
 CONTROLLER_INPUTS = (
@@ -45,33 +49,33 @@ class Plant(AuvSlave):
                    "effectiveness, rudder and bow thruster with lag, rate limit and saturation, "
                    "surge-speed lag, sinusoidal disturbance; RK4 on an internal step")
     VARIABLES = (
-        param("I_z", 20.0, "kg.m2", "Rigid-body yaw moment of inertia"),
-        param("N_rdot", -30.0, "kg.m2", "Added yaw inertia (negative); m33 = I_z - N_rdot"),
+        param("I_z", I_Z, "kg.m2", "Rigid-body yaw moment of inertia"),
+        param("N_rdot", N_RDOT, "kg.m2", "Added yaw inertia (negative); m33 = I_z - N_rdot"),
         param("N_ur", _V.N_ur, "kg.m", "Linear yaw damping: d33 = -N_ur U - N_rr |r|"),
         param("N_rr", _V.N_rr, "kg.m2", "Quadratic (cross-flow) yaw damping"),
-        param("rho", 1026.0, "kg/m3", "Water density"),
-        param("L", 1.8, "m", "Hull length"),
-        param("Nprime_delta", 0.00505, "1", "Rudder moment coefficient; N_uud = 0.5 rho L^3 N'_delta"),
+        param("rho", RHO, "kg/m3", "Water density"),
+        param("L", HULL_LENGTH, "m", "Hull length"),
+        param("Nprime_delta", NPRIME_DELTA, "1", "Rudder moment coefficient; N_uud = 0.5 rho L^3 N'_delta"),
         param("b0", _V.b0, "N.m", "Bow thruster moment at zero speed"),
         param("alpha", _V.alpha, "s2/m2", "Bow thruster decay: b_bow = b0 exp(-alpha U^2)"),
         param("delta_max", _V.delta_max, "rad", "Rudder amplitude limit"),
         param("delta_rate_max", _V.delta_rate_max, "rad/s", "Rudder rate limit"),
-        param("T_delta", 0.1, "s", "Rudder servo time constant"),
+        param("T_delta", _P.T_delta, "s", "Rudder servo time constant"),
         param("u_bow_max", _V.u_bow_max, "1", "Bow thruster command limit"),
         param("u_bow_rate_max", _V.u_bow_rate_max, "1/s", "Bow thruster rate limit"),
-        param("T_bow", 0.2, "s", "Bow thruster time constant"),
-        param("T_U", 1.0, "s", "Surge speed time constant (U follows U_cmd)"),
-        param("A_d", 1.0, "N.m", "Disturbance amplitude: tau_dist = A_d sin(2 pi t / T_d + phase_d)"),
-        param("T_d", 8.0, "s", "Disturbance period"),
-        param("phase_d", 0.0, "rad", "Disturbance phase"),
-        param("psi0", 0.0, "rad", "Initial heading"),
-        param("r0", 0.0, "rad/s", "Initial yaw rate"),
-        param("U0", 0.4, "m/s", "Initial surge speed"),
-        param("delta0", 0.0, "rad", "Initial rudder angle"),
-        param("u_bow0", 0.0, "1", "Initial bow thruster state"),
-        param("h_max", 0.005, "s", "Largest internal RK4 step (the step is split evenly)"),
-        calculated("m33", 50.0, "kg.m2", "Total yaw inertia I_z - N_rdot"),
-        calculated("N_uud", 15.1, "kg/rad", "Rudder effectiveness coefficient 0.5 rho L^3 N'_delta"),
+        param("T_bow", _P.T_bow, "s", "Bow thruster time constant"),
+        param("T_U", _P.T_U, "s", "Surge speed time constant (U follows U_cmd)"),
+        param("A_d", _P.A_d, "N.m", "Disturbance amplitude: tau_dist = A_d sin(2 pi t / T_d + phase_d)"),
+        param("T_d", _P.T_d, "s", "Disturbance period"),
+        param("phase_d", _P.phase_d, "rad", "Disturbance phase"),
+        param("psi0", _X.psi, "rad", "Initial heading"),
+        param("r0", _X.r, "rad/s", "Initial yaw rate"),
+        param("U0", _X.U, "m/s", "Initial surge speed"),
+        param("delta0", _X.delta, "rad", "Initial rudder angle"),
+        param("u_bow0", _X.u_bow, "1", "Initial bow thruster state"),
+        param("h_max", _P.h_max, "s", "Largest internal RK4 step (the step is split evenly)"),
+        calculated("m33", _V.m33, "kg.m2", "Total yaw inertia I_z - N_rdot"),
+        calculated("N_uud", _V.N_uud, "kg/rad", "Rudder effectiveness coefficient 0.5 rho L^3 N'_delta"),
         inp("delta_cmd", 0.0, "rad", "Rudder angle command"),
         inp("u_bow_cmd", 0.0, "1", "Bow thruster command"),
         inp("U_cmd", 0.4, "m/s", "Commanded surge speed"),
@@ -91,13 +95,15 @@ class Plant(AuvSlave):
         self.m33 = self.I_z - self.N_rdot
         if not self.m33 > 0.0:
             raise ParameterError("m33", self.m33, "> 0 (m33 = I_z - N_rdot; N_rdot is negative)")
-        self.N_uud = 0.5 * self.rho * self.L ** 3 * self.Nprime_delta
-        vehicle = VehicleModel(self.m33, self.N_ur, self.N_rr, self.N_uud, self.b0, self.alpha,
-                               self.delta_max, self.delta_rate_max, self.u_bow_max,
-                               self.u_bow_rate_max)
-        params = PlantParameters(vehicle, self.T_delta, self.T_bow, self.T_U, self.A_d, self.T_d,
-                                 self.phase_d, self.h_max)
-        plant = YawPlant(params, PlantState(self.psi0, self.r0, self.U0, self.delta0, self.u_bow0))
+        self.N_uud = rudder_coefficient(self.rho, self.L, self.Nprime_delta)
+        vehicle = VehicleModel(m33=self.m33, N_ur=self.N_ur, N_rr=self.N_rr, N_uud=self.N_uud,
+                               b0=self.b0, alpha=self.alpha, delta_max=self.delta_max,
+                               delta_rate_max=self.delta_rate_max, u_bow_max=self.u_bow_max,
+                               u_bow_rate_max=self.u_bow_rate_max)
+        params = PlantParameters(vehicle=vehicle, T_delta=self.T_delta, T_bow=self.T_bow, T_U=self.T_U,
+                                 A_d=self.A_d, T_d=self.T_d, phase_d=self.phase_d, h_max=self.h_max)
+        plant = YawPlant(params, PlantState(psi=self.psi0, r=self.r0, U=self.U0, delta=self.delta0,
+                                            u_bow=self.u_bow0))
         self.publish(plant.outputs())
         return plant
 
@@ -113,12 +119,12 @@ class SMC(AuvSlave):
     description = ("Sliding-mode heading controller (corrected law): "
                    "tau_c = m33_hat (psi_d_ddot - lambda e_dot) + d33_hat r - K switch(s / phi)")
     VARIABLES = (
-        param("lambda", 1.0, "1/s", "Sliding surface slope: s = e_dot + lambda e", min=0.0),
-        param("K", 3.0, "N.m", "Switching gain when gain_schedule = 'constant'"),
-        param("K_factor", 1.4, "1", "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max'"),
-        param("gain_schedule", "tau_max", None, "'constant' (K) or 'tau_max' (K_factor * tau_max_hat(U))"),
-        param("phi", 0.1, "rad/s", "Boundary layer width"),
-        param("switching", "sat", None, "Switching function: 'sign', 'sat' or 'tanh'"),
+        param("lambda", _SMC.lam, "1/s", "Sliding surface slope: s = e_dot + lambda e", min=0.0),
+        param("K", _SMC.K, "N.m", "Switching gain when gain_schedule = 'constant'"),
+        param("K_factor", _SMC.K_factor, "1", "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max'"),
+        param("gain_schedule", _SMC.gain_schedule, None, "'constant' (K) or 'tau_max' (K_factor * tau_max_hat(U))"),
+        param("phi", _SMC.phi, "rad/s", "Boundary layer width"),
+        param("switching", _SMC.switching, None, "Switching function: 'sign', 'sat' or 'tanh'"),
         *nominal_model_variables(SMC_MODEL),
         *CONTROLLER_INPUTS,
         out("tau_c", 0.0, "N.m", "Commanded yaw moment tau_eq + tau_sw"),
@@ -132,8 +138,8 @@ class SMC(AuvSlave):
 
     def make_model(self) -> SlidingModeController:
         return SlidingModeController(SMCParameters(
-            getattr(self, "lambda"), self.K, self.K_factor, self.gain_schedule, self.phi,
-            self.switching, nominal_model(self, SMC_MODEL)))
+            lam=getattr(self, "lambda"), K=self.K, K_factor=self.K_factor, gain_schedule=self.gain_schedule,
+            phi=self.phi, switching=self.switching, model=nominal_model(self, SMC_MODEL)))
 
     def step(self, t: float, h: float) -> None:
         o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, self.psi_d_ddot)
@@ -148,9 +154,9 @@ class PID(AuvSlave):
     description = ("PID heading controller (paper's baseline): tau_c = -(Kp e + Ki int e + Kd e_dot), "
                    "conditional-integration anti-windup against tau_max_hat(U)")
     VARIABLES = (
-        param("Kp", 20.0, "N.m/rad", "Proportional gain"),
-        param("Ki", 1.5, "N.m/(rad.s)", "Integral gain"),
-        param("Kd", 8.0, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot)"),
+        param("Kp", _PID.Kp, "N.m/rad", "Proportional gain"),
+        param("Ki", _PID.Ki, "N.m/(rad.s)", "Integral gain"),
+        param("Kd", _PID.Kd, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot)"),
         *nominal_model_variables(PID_MODEL),
         *CONTROLLER_INPUTS,
         out("tau_c", 0.0, "N.m", "Commanded yaw moment"),
@@ -163,7 +169,7 @@ class PID(AuvSlave):
     )
 
     def make_model(self) -> PIDController:
-        return PIDController(PIDParameters(self.Kp, self.Ki, self.Kd, nominal_model(self, PID_MODEL)))
+        return PIDController(PIDParameters(Kp=self.Kp, Ki=self.Ki, Kd=self.Kd, model=nominal_model(self, PID_MODEL)))
 
     def step(self, t: float, h: float) -> None:
         o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, h)
@@ -187,9 +193,9 @@ class Allocator(_AllocatorSlave):
                    "min W (B u - tau_c)^2 + u'Qu in normalised commands, amplitude and rate limits, "
                    "speed-dependent B(U)")
     VARIABLES = (
-        param("W", 1000.0, "1/(N.m)2", "Weight of the moment error"),
-        param("Q_rudder", 1.0, "1", "Weight of the normalised rudder command delta/delta_max"),
-        param("Q_bow", 1.0, "1", "Weight of the normalised bow command u_bow/u_bow_max"),
+        param("W", _QP.W, "1/(N.m)2", "Weight of the moment error"),
+        param("Q_rudder", _QP.Q_rudder, "1", "Weight of the normalised rudder command delta/delta_max"),
+        param("Q_bow", _QP.Q_bow, "1", "Weight of the normalised bow command u_bow/u_bow_max"),
         *nominal_model_variables(ALLOCATOR_MODEL),
         param("delta0", 0.0, "rad", "Previous rudder command at the start"),
         param("u_bow0", 0.0, "1", "Previous bow command at the start"),
@@ -210,7 +216,7 @@ class RudderAllocator(_AllocatorSlave):
                    "delta_cmd = sat(tau_c / b_rudder(U)), rate limited; bow thruster at zero")
     VARIABLES = (
         *nominal_model_variables(RUDDER_MODEL),
-        param("U_min", 0.05, "m/s", "Speed floor for dividing by b_rudder(U)"),
+        param("U_min", _RUDDER.U_min, "m/s", "Speed floor for dividing by b_rudder(U)"),
         param("delta0", 0.0, "rad", "Previous rudder command at the start"),
         *ALLOCATOR_PORTS,
     )
@@ -224,16 +230,16 @@ class Reference(AuvSlave):
     description = ("Heading and speed reference from profile tables, with an optional third-order "
                    "reference model (Fossen) limiting the desired yaw rate and acceleration")
     VARIABLES = (
-        param("heading_table_deg", "0 30", None,
+        param("heading_table_deg", _REF.heading_table_deg, None,
               "Desired heading profile, 'time_s heading_deg; ...' with strictly increasing times"),
-        param("heading_interpolation", "previous", None, "'previous' (steps) or 'linear'"),
-        param("speed_table", "0 0.4; 40 0.8", None, "Commanded speed profile, 'time_s speed_m/s; ...'"),
-        param("speed_interpolation", "previous", None, "'previous' (steps) or 'linear'"),
-        param("use_reference_model", False, None, "Filter the heading through the reference model"),
-        param("wn", 1.0, "rad/s", "Reference model natural frequency"),
-        param("zeta", 1.0, "1", "Reference model relative damping"),
-        param("rate_max", 0.3, "rad/s", "Reference model yaw-rate limit"),
-        param("accel_max", 0.12, "rad/s2", "Reference model yaw-acceleration limit"),
+        param("heading_interpolation", _REF.heading_interpolation, None, "'previous' (steps) or 'linear'"),
+        param("speed_table", _REF.speed_table, None, "Commanded speed profile, 'time_s speed_m/s; ...'"),
+        param("speed_interpolation", _REF.speed_interpolation, None, "'previous' (steps) or 'linear'"),
+        param("use_reference_model", _REF.use_reference_model, None, "Filter the heading through the reference model"),
+        param("wn", _REFMODEL.wn, "rad/s", "Reference model natural frequency"),
+        param("zeta", _REFMODEL.zeta, "1", "Reference model relative damping"),
+        param("rate_max", _REFMODEL.rate_max, "rad/s", "Reference model yaw-rate limit"),
+        param("accel_max", _REFMODEL.accel_max, "rad/s2", "Reference model yaw-acceleration limit"),
         out("psi_d", 0.0, "rad", "Desired heading"),
         out("psi_d_dot", 0.0, "rad/s", "Desired yaw rate"),
         out("psi_d_ddot", 0.0, "rad/s2", "Desired yaw acceleration"),
@@ -241,10 +247,12 @@ class Reference(AuvSlave):
     )
 
     def make_model(self) -> ReferenceGenerator:
-        model = ReferenceModelParameters(self.wn, self.zeta, self.rate_max, self.accel_max)
+        model = ReferenceModelParameters(wn=self.wn, zeta=self.zeta, rate_max=self.rate_max,
+                                         accel_max=self.accel_max)
         ref = ReferenceGenerator(ReferenceParameters(
-            self.heading_table_deg, self.speed_table, self.heading_interpolation,
-            self.speed_interpolation, bool(self.use_reference_model), model))
+            heading_table_deg=self.heading_table_deg, speed_table=self.speed_table,
+            heading_interpolation=self.heading_interpolation, speed_interpolation=self.speed_interpolation,
+            use_reference_model=bool(self.use_reference_model), model=model))
         self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = ref.at(0.0)
         return ref
 

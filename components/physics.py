@@ -1,6 +1,6 @@
 """Yaw physics of the AUV, written once and used by every model that needs it.
 
-The corrected model of ``shared/design/physics.md`` (the paper's eqs. 2-6 with its sign and
+The corrected model of ``docs/physics-corrections.md`` (the paper's eqs. 2-6 with its sign and
 dimension errors fixed). Small named functions in the style of Fossen's PythonVehicleSimulator.
 Sign convention: positive rudder angle and positive bow command both give a positive yaw moment.
 """
@@ -39,17 +39,30 @@ def yaw_damping(U: float, r: float, N_ur: float, N_rr: float) -> float:
     return -N_ur * U - N_rr * abs(r)
 
 
+# The hull of the nominal REMUS-100-like vehicle: where m33 and N_uud come from.
+I_Z = 20.0             # kg.m2, rigid-body yaw inertia
+N_RDOT = -30.0         # kg.m2, added yaw inertia
+RHO = 1026.0           # kg/m3, sea water
+HULL_LENGTH = 1.8      # m
+NPRIME_DELTA = 0.00505  # rudder moment coefficient
+
+
+def rudder_coefficient(rho: float, L: float, Nprime_delta: float) -> float:
+    """N_uud = 0.5 rho L^3 N'_delta (kg/rad)."""
+    return 0.5 * rho * L ** 3 * Nprime_delta
+
+
 @dataclass
 class VehicleModel:
-    """Yaw-plane vehicle and actuator constants: the nominal REMUS-100-like set of physics.md.
+    """Yaw-plane vehicle and actuator constants: the nominal REMUS-100-like set of docs/physics-corrections.md.
 
     The plant uses the true values; each controller and allocator holds its own copy (the nominal
     model), which may differ from the plant's.
     """
-    m33: float = 50.0            # kg.m2, I_z - N_rdot = 20 - (-30)
+    m33: float = I_Z - N_RDOT    # kg.m2, 20 - (-30)
     N_ur: float = -7.0           # kg.m, linear yaw damping N_ur U
     N_rr: float = -49.0          # kg.m2, cross-flow drag N_rr |r|
-    N_uud: float = 15.1          # kg/rad, rudder lift 0.5 rho L^3 N'_delta
+    N_uud: float = rudder_coefficient(RHO, HULL_LENGTH, NPRIME_DELTA)  # kg/rad, 15.109
     b0: float = 14.0             # N.m, 20 N tunnel thruster at a 0.7 m arm
     alpha: float = 4.0           # s2/m2, bow thruster decay with speed
     delta_max: float = math.radians(30.0)       # rad

@@ -10,7 +10,8 @@
    (``Py_DECREF(pGlobals)`` of ``PyModule_GetDict``'s borrowed reference in ``findClass``). The
    entry module takes one reference back each time its code runs (``Py_IncRef`` in
    ``ENTRY_POINT``): balanced for any number of instantiations, so long-lived processes
-   (campaign workers) have no cap.
+   (campaign workers) have no cap. The re-run would also define a new class each time, which
+   stays alive (about 2 kB per instantiation); it hands back the class made at import instead.
 3. The status shim. A Python exception in pythonfmu becomes fmi2Fatal, after which pythonfmu
    releases the instance's references twice (a host crashed after about 47 refusals). So refusals
    never raise: they log and set ``fmi_status``, and a small C library in front of pythonfmu's
@@ -34,13 +35,19 @@ import ctypes as _ctypes
 
 from {pkg} import fmus as _implementation
 
-# pythonfmu releases a reference to this dict each time it runs this code (workaround 2 of
-# {pkg}.pythonfmu_workarounds): take one back.
+# pythonfmu runs this code again at every instantiation, in this module's globals with fresh
+# locals (workaround 2 of {pkg}.pythonfmu_workarounds). It then releases a reference to the
+# globals it never took: take one back. And it looks for the class in those locals: give it the
+# class made at import, not a new class each time (each would live on, about 2 kB).
 _ctypes.pythonapi.Py_IncRef(_ctypes.py_object(globals()))
 
+try:
+    {name} = _{name}_made_at_import
+except NameError:
+    class {name}(_implementation.{name}):
+        pass
 
-class {name}(_implementation.{name}):
-    pass
+    _{name}_made_at_import = {name}
 '''
 
 

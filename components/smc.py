@@ -1,4 +1,4 @@
-"""Sliding-mode heading controller (the corrected law of physics.md, not the paper's eq. 11).
+"""Sliding-mode heading controller (the corrected law of docs/physics-corrections.md, not the paper's eq. 11).
 
     e     = ssa(psi - psi_d),  e_dot = r - psi_d_dot,  s = e_dot + lambda e
     tau_c = m33_hat (psi_d_ddot - lambda e_dot) + d33_hat(U, r) r  -  K switch(s / phi)

@@ -1,4 +1,4 @@
-"""Write the scenario system files of physics.md: ``python ssp/make_scenarios.py``.
+"""Write the scenario system files of docs/physics-corrections.md: ``python ssp/make_scenarios.py``.
 
 The files are committed (they are what users read and edit); this script is the one place their
 shared structure is written, and a test checks that the committed files are what it writes.

@@ -1,6 +1,6 @@
 """Allocator.fmu against two independent solvers of the same QP, and the rudder-only baseline.
 
-The test rebuilds each step's problem from the FMU's previous outputs and the physics.md limits,
+The test rebuilds each step's problem from the FMU's previous outputs and the docs/physics-corrections.md limits,
 then solves it with scipy's bounded least squares and with exact active-set enumeration.
 """
 from __future__ import annotations
@@ -14,7 +14,8 @@ import pytest
 from scipy.optimize import lsq_linear
 
 
-N_UUD, B0, ALPHA = 15.1, 14.0, 4.0
+N_UUD = 0.5 * 1026.0 * 1.8 ** 3 * 0.00505  # 0.5 rho L^3 N_prime_delta = 15.109 kg/rad
+B0, ALPHA = 14.0, 4.0
 DELTA_MAX, DELTA_RATE, BOW_MAX, BOW_RATE = math.radians(30), math.radians(60), 1.0, 2.0
 W, QR, QB = 1000.0, 1.0, 1.0
 

@@ -1,4 +1,4 @@
-"""SMC.fmu and PID.fmu against their control laws written out here (physics.md), wrap included."""
+"""SMC.fmu and PID.fmu against their control laws written out here (docs/physics-corrections.md), wrap included."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,8 @@ import random
 import pytest
 
 
-M33, N_UR, N_RR, N_UUD, B0, ALPHA = 50.0, -7.0, -49.0, 15.1, 14.0, 4.0
+M33, N_UR, N_RR, B0, ALPHA = 50.0, -7.0, -49.0, 14.0, 4.0
+N_UUD = 0.5 * 1026.0 * 1.8 ** 3 * 0.00505  # 0.5 rho L^3 N_prime_delta = 15.109 kg/rad
 DELTA_MAX = math.radians(30)
 
 

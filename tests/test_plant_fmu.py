@@ -1,4 +1,4 @@
-"""Plant.fmu against closed-form solutions of the yaw, surge and actuator equations (physics.md).
+"""Plant.fmu against closed-form solutions of the yaw, surge and actuator equations (docs/physics-corrections.md).
 
 Expected values are computed here from the equations and the parameter table, not from the code.
 """

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import time
@@ -127,8 +126,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    code = main()
-    sys.stdout.flush()
-    # Skip the interpreter's teardown: libcosim's and pythonfmu's destructors can abort
-    # ("corrupted double-linked list") after everything was written.
-    os._exit(code)
+    from ..lifecycle import leave
+    # libcosim's destructors can abort at teardown as pythonfmu's do (lifecycle.py).
+    leave(main())

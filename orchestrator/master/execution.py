@@ -149,6 +149,7 @@ class Execution:
             self.timings["finish"] = time.perf_counter() - close_start
         result.wall_time = time.perf_counter() - wall0
         result.simulated = result.end_time - s.start
+        result.timings = dict(self.timings)
         return result
 
     def _fault(self, err: Exception, k: int) -> Result:

@@ -31,6 +31,7 @@ class Result:
     causality: dict[str, str] = field(default_factory=dict)
     log: list[tuple[float, str, int, str]] = field(default_factory=list)
     parameters: dict[str, object] = field(default_factory=dict)  # "component.name" after initialization
+    timings: dict[str, float] = field(default_factory=dict)  # wall s of "setup", "loop", "finish"
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
