@@ -26,7 +26,7 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
-    "auv": "https://github.com/auv-heading-cosim/ssp-annotations",
+    "cosim": "https://github.com/auv-heading-cosim/ssp-annotations",
 }
 MASTER_ANNOTATION = "org.auv-heading-cosim.master"
 for _prefix, _uri in NS.items():
@@ -91,7 +91,7 @@ def ssd_document(system: System, mds: dict, sources: dict[str, str]) -> ET.Eleme
     master = {"algorithm": system.algorithm}
     if system.order:
         master["order"] = " ".join(system.order)
-    _sub(annotation, "auv:Master", **master)
+    _sub(annotation, "cosim:Master", **master)
     if used_units:
         units = _sub(root, "ssd:Units")
         for name, unit in sorted(used_units.items()):
@@ -221,7 +221,7 @@ def load_ssp(path: Path) -> System:
     algorithm, order = "gauss-seidel", None
     for ann in sys_el.findall("ssd:Annotations/ssc:Annotation", NS):
         if ann.get("type") == MASTER_ANNOTATION:
-            master = ann.find("auv:Master", NS)
+            master = ann.find("cosim:Master", NS)
             if master is not None:
                 algorithm = master.get("algorithm", algorithm)
                 order = master.get("order").split() if master.get("order") else None

@@ -1,0 +1,46 @@
+"""The layout's rule: the co-simulation master knows nothing about the vehicle."""
+from __future__ import annotations
+
+import ast
+import re
+
+from fmu_harness import ROOT
+
+VEHICLE_PACKAGES = ("components", "auv_study", "build_fmus")
+# Names of this vehicle's components and signals, as they would appear in code that knows them.
+VEHICLE_WORDS = re.compile(r"\b(plant|rudder|bow|heading|psi|allocator|reference\.psi_d|AUV)\b", re.IGNORECASE)
+
+
+def master_modules():
+    return sorted((ROOT / "orchestrator").rglob("*.py"))
+
+
+def test_no_module_of_the_master_imports_the_vehicle():
+    for path in master_modules():
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module or ""]
+            for name in names:
+                assert name.split(".")[0] not in VEHICLE_PACKAGES, f"{path.relative_to(ROOT)} imports {name}"
+
+
+def test_no_code_of_the_master_names_the_vehicle_s_signals():
+    """String constants and names only (docstrings and comments may give examples)."""
+    for path in master_modules():
+        tree = ast.parse(path.read_text())
+        docstrings = {id(n.body[0].value) for n in ast.walk(tree)
+                      if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))
+                      and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
+                # The project's own distribution name and format identifiers are not the vehicle.
+                text = re.sub(r"\S*auv-heading-cosim\S*", "", node.value)
+                if "help" in text or "e.g." in text:  # command-line help gives examples
+                    continue
+                assert not VEHICLE_WORDS.search(text), f"{path.relative_to(ROOT)}: {text!r}"
+            elif isinstance(node, ast.Name):
+                assert not VEHICLE_WORDS.fullmatch(node.id), f"{path.relative_to(ROOT)}: name {node.id}"
