@@ -49,7 +49,8 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
              stop_time: float | None = None, step: float | None = None, algorithm: str | None = None,
              record: str | Iterable[str] | None = ALL, output: str | Path | None = None,
              observers: Iterable[Observer] = (), manipulators=(), progress: bool = False,
-             build: bool = True, handle_signals: bool | None = None) -> Result:
+             build: bool = True, handle_signals: bool | None = None,
+             timeout: float | None = None) -> Result:
     """Run ``system`` (a path or a loaded ``System``) and return its ``Result``.
 
     parameters  ``{"component.variable": value}`` start values, on top of the file's
@@ -60,6 +61,7 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     progress    a progress bar on stderr
     build       build missing or outdated FMUs that a registered builder knows (unchecked systems)
     handle_signals  SIGINT/SIGTERM stop the run cleanly (default: when called in the main thread)
+    timeout     wall seconds: the run stops before the next step with the reason "timeout ..."
 
     Invalid input raises ``InvalidSystem`` before anything runs. A fault during the run does not
     raise: the result says ``completed=False`` with the reason and the CLI's exit code.
@@ -79,6 +81,22 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
         watchers.append(Progress(enabled=None))
     watchers += list(observers)
     execution = Execution(system, watchers, manipulators, warnings=system.warnings)
+    timer = None
+    if timeout is not None:
+        timer = threading.Timer(timeout, execution.request_stop, (f"{TIMEOUT} after {timeout:g} s of wall time", EXIT_FAILED))
+        timer.daemon = True
+        timer.start()
+    try:
+        return _run(execution, handle_signals)
+    finally:
+        if timer is not None:
+            timer.cancel()
+
+
+TIMEOUT = "timeout"  # how a result's reason starts when the run hit its time limit
+
+
+def _run(execution: Execution, handle_signals: bool | None) -> Result:
     if handle_signals is None:
         handle_signals = threading.current_thread() is threading.main_thread()
     if not handle_signals:

@@ -142,6 +142,87 @@ def cmd_export_container(args) -> int:
     return _export(args, export_container)
 
 
+def cmd_campaign_validate(args) -> int:
+    from . import campaigns
+    try:
+        c = campaigns.load(args.file)
+    except InvalidSystem as err:
+        _print_problems(err.problems)
+        return EXIT_INVALID
+    print(f"{args.file}: valid: {len(c.cases)} cases ({c.design['type']} design over "
+          f"{', '.join(f.name for f in c.factors)}), {len(c.metrics)} metrics, every case checked against "
+          f"{len(c.system.components)} FMUs")
+    return 0
+
+
+def cmd_campaign_run(args) -> int:
+    from . import campaigns
+    try:
+        c = campaigns.load(args.file)
+        summary = campaigns.run(c, Path(args.output), workers=args.workers, scheduler=args.scheduler,
+                                resume=args.resume, announce=lambda text: print(text, file=sys.stderr))
+    except InvalidSystem as err:
+        _print_problems(err.problems)
+        return EXIT_INVALID
+    except campaigns.CampaignError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
+    print(f"{c.name}: ran {summary['ran']} cases ({summary.get('ok', 0)} ok, {summary.get('fault', 0)} fault, "
+          f"{summary.get('timeout', 0)} timeout, {summary.get('crashed', 0)} crashed) -> "
+          f"{Path(args.output) / 'results.parquet'}")
+    if summary.get("interrupted"):
+        print("interrupted: the rows so far are on disk; run again with --resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_campaign_status(args) -> int:
+    from .campaigns import status
+    try:
+        print(status(Path(args.dir)))
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
+    return 0
+
+
+def cmd_campaign_report(args) -> int:
+    from .campaigns import report
+    try:
+        print(f"wrote {report(Path(args.dir))}")
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
+    return 0
+
+
+def cmd_campaign_rerun(args) -> int:
+    from . import campaigns
+    from .campaigns.metrics import compute, signals
+    from .campaigns.report import load_dir
+    try:
+        record, _ = load_dir(Path(args.dir))
+        c = campaigns.load(record["file"], check_cases=False)
+    except (FileNotFoundError, InvalidSystem) as err:
+        if isinstance(err, InvalidSystem):
+            _print_problems(err.problems)
+        else:
+            print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
+    case = next((k for k in c.cases if str(k.index) == args.case or k.key == args.case), None)
+    if case is None:
+        print(f"error: no case {args.case!r} in {args.dir}: give its index (0..{len(c.cases) - 1}) or its hash",
+              file=sys.stderr)
+        return EXIT_INVALID
+    result = simulate(c.system.with_parameters(case.parameters), output=Path(args.output),
+                      record=signals(c.metrics), progress=True, handle_signals=True)
+    for name, value in compute(result, c.metrics).items():
+        print(f"  {name} = {value:.6g}")
+    print(f"case {case.index} ({case.key}): {'completed' if result.completed else 'failed: ' + result.reason}, "
+          f"{result.steps} steps -> {args.output}")
+    return 0 if result.completed else (result.exit_code or EXIT_FAILED)
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m orchestrator",
                                 description="Fixed-step co-simulation: FMUs connected by a system file, "
@@ -183,6 +264,31 @@ def parser() -> argparse.ArgumentParser:
     con.add_argument("file")
     con.add_argument("-o", "--output", required=True, metavar="LOOP.fmu")
     con.set_defaults(func=cmd_export_container)
+
+    camp = sub.add_parser("campaign", help="parameter sweeps, designs of experiments, Monte Carlo (on Dask)")
+    csub = camp.add_subparsers(dest="campaign_command", required=True)
+    crun = csub.add_parser("run", help="run a campaign's cases on a LocalCluster or a Dask scheduler")
+    crun.add_argument("file", help="campaign file (ssp/campaigns/*.json)")
+    crun.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory")
+    where = crun.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="LocalCluster worker processes (default: the number of cores)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
+    crun.add_argument("--resume", action="store_true", help="run only the cases missing, changed or failed in DIR")
+    crun.set_defaults(func=cmd_campaign_run)
+    cval = csub.add_parser("validate", help="check the file, the system and every case's parameters")
+    cval.add_argument("file")
+    cval.set_defaults(func=cmd_campaign_validate)
+    cst = csub.add_parser("status", help="counts by status, time used and left, slowest and failed cases")
+    cst.add_argument("dir")
+    cst.set_defaults(func=cmd_campaign_status)
+    crep = csub.add_parser("report", help="DIR/report.md with tables and figures")
+    crep.add_argument("dir")
+    crep.set_defaults(func=cmd_campaign_report)
+    crer = csub.add_parser("rerun", help="one case again as a single run with the full MCAP log")
+    crer.add_argument("dir")
+    crer.add_argument("case", help="the case's index or hash")
+    crer.add_argument("-o", "--output", required=True, metavar="CASE.mcap")
+    crer.set_defaults(func=cmd_campaign_rerun)
     return p
 
 

@@ -59,7 +59,7 @@ def system(n: int, variant: str) -> dict:
     label, controller, allocator, gains = VARIANTS[variant]
     name = f"scenario{n}{variant}"
     return {
-        "$schema": "../orchestrator/system.schema.json",
+        "$schema": "../orchestrator/systems/system.schema.json",
         "name": name,
         "description": f"Scenario {n} ({what}); {label}.",
         "components": [

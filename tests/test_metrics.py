@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from auv_study.metrics import (error_integrals, fraction, integral, overshoot, rise_time,
-                                  settling_time, total_variation, parse_window)
+from auv_study.metrics import parse_window
+from orchestrator.analysis import (error_integrals, fraction, integral, overshoot, rise_time,
+                                   settling_time, total_variation)
 
 T = np.linspace(0.0, 40.0, 40001)
 

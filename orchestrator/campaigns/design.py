@@ -1,0 +1,128 @@
+"""Factors and designs: the cases of a campaign, reproducible from the file's seed alone.
+
+A factor is discrete (``values``), a range (``low``/``high``, uniform) or a distribution
+(``uniform`` on low..high, ``normal`` with mean/std, ``lognormal`` with mu/sigma of the log;
+``low``/``high`` truncate the last two). Designs:
+
+- ``grid``: the full factorial of the discrete factors' values and of ``levels`` points of each
+  other factor (a range: evenly spaced including both ends; a distribution: its quantiles at
+  (k + 0.5) / levels);
+- ``lhs``, ``sobol``: scipy.stats.qmc's Latin hypercube and scrambled Sobol' points in [0, 1)^d,
+  mapped through each factor's inverse distribution (a discrete factor: an even share of [0, 1)
+  per value);
+- ``random``: Monte Carlo, numpy's generator from ``SeedSequence(seed)``.
+
+All cases are made in the client before any worker starts, in index order: the seed alone fixes
+them, whatever the number of workers or the order in which cases finish.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+DEFAULT_LEVELS = 5
+
+
+class DesignError(ValueError):
+    pass
+
+
+class Factor:
+    def __init__(self, name: str, spec: dict):
+        self.name, self.spec = name, spec
+        where = f"$.factors.{name}"
+        kinds = [k for k in ("values", "distribution") if k in spec]
+        if len(kinds) > 1:
+            raise DesignError(f"{where}: give either 'values' or 'distribution', not both")
+        if "values" in spec:
+            self.kind = "values"
+            extra = sorted(set(spec) - {"values"})
+            if extra:
+                raise DesignError(f"{where}: a factor with 'values' takes nothing else (found {', '.join(extra)})")
+            self.values = list(spec["values"])
+            for v in self.values:
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise DesignError(f"{where}.values: {v!r}: valid are finite numbers")
+            return
+        self.kind = spec.get("distribution", "range")
+        low, high = spec.get("low", -math.inf), spec.get("high", math.inf)
+        if self.kind in ("range", "uniform"):
+            if "low" not in spec or "high" not in spec:
+                raise DesignError(f"{where}: a range needs 'low' and 'high' (or 'values', or a 'distribution')")
+            self.kind = "uniform"
+        elif self.kind == "normal" and ("mean" not in spec or "std" not in spec):
+            raise DesignError(f"{where}: a normal distribution needs 'mean' and 'std'")
+        elif self.kind == "lognormal" and ("mu" not in spec or "sigma" not in spec):
+            raise DesignError(f"{where}: a lognormal distribution needs 'mu' and 'sigma' (of the logarithm)")
+        if self.kind == "lognormal" and "low" in spec and low <= 0:
+            raise DesignError(f"{where}.low: {low}: a lognormal factor is > 0")
+        if not low < high:
+            raise DesignError(f"{where}: 'low' ({low}) must be below 'high' ({high})")
+        self.low, self.high = low, high
+        self.dist = self._distribution()
+        # The truncation as a slice of the unit interval.
+        self.u_low = float(self.dist.cdf(low)) if math.isfinite(low) else 0.0
+        self.u_high = float(self.dist.cdf(high)) if math.isfinite(high) else 1.0
+        if not self.u_high > self.u_low:
+            raise DesignError(f"{where}: the distribution has no mass between {low} and {high}")
+
+    def _distribution(self):
+        from scipy import stats
+        s = self.spec
+        if self.kind == "uniform":
+            return stats.uniform(loc=self.low, scale=self.high - self.low)
+        if self.kind == "normal":
+            return stats.norm(loc=s["mean"], scale=s["std"])
+        return stats.lognorm(s=s["sigma"], scale=math.exp(s["mu"]))
+
+    def levels(self, default: int) -> list:
+        if self.kind == "values":
+            return self.values
+        n = int(self.spec.get("levels", default))
+        if self.kind == "uniform":
+            return [float(x) for x in np.linspace(self.low, self.high, n)] if n > 1 else [0.5 * (self.low + self.high)]
+        return self.from_unit(((np.arange(n) + 0.5) / n))
+
+    def from_unit(self, u) -> list:
+        """Values for points u in [0, 1): the inverse distribution (truncated), or an even share per value."""
+        u = np.asarray(u, dtype=float)
+        if self.kind == "values":
+            idx = np.minimum((u * len(self.values)).astype(int), len(self.values) - 1)
+            return [self.values[i] for i in idx]
+        x = self.dist.ppf(self.u_low + u * (self.u_high - self.u_low))
+        return [float(v) for v in np.clip(x, self.low, self.high)]
+
+
+def factors(spec: dict) -> list[Factor]:
+    return [Factor(name, f) for name, f in spec.items()]
+
+
+def cases(factor_list: list[Factor], design: dict) -> list[dict]:
+    """The factor values of every case, in index order."""
+    kind = design["type"]
+    seed = design.get("seed")
+    d = len(factor_list)
+    if kind == "grid":
+        if "samples" in design:
+            raise DesignError("$.design.samples: a grid's size is the product of its levels; use 'levels'")
+        grid = [f.levels(design.get("levels", DEFAULT_LEVELS)) for f in factor_list]
+        total = math.prod(len(g) for g in grid)
+        if total > 10_000_000:
+            raise DesignError(f"$.design: the grid has {total} cases; at most 10,000,000")
+        return [dict(zip((f.name for f in factor_list), combo)) for combo in itertools.product(*grid)]
+    n = design.get("samples")
+    if n is None:
+        raise DesignError(f"$.design.samples: a {kind} design needs the number of cases")
+    if seed is None:
+        raise DesignError(f"$.design.seed: a {kind} design needs a seed (any integer), so that its cases can be made again")
+    from scipy.stats import qmc
+    if kind == "lhs":
+        unit = qmc.LatinHypercube(d=d, seed=np.random.default_rng(np.random.SeedSequence(seed))).random(n)
+    elif kind == "sobol":
+        unit = qmc.Sobol(d=d, scramble=True, seed=np.random.default_rng(np.random.SeedSequence(seed))).random(n)
+    else:
+        unit = np.random.default_rng(np.random.SeedSequence(seed)).random((n, d))
+    columns = [f.from_unit(unit[:, j]) for j, f in enumerate(factor_list)]
+    return [{f.name: columns[j][i] for j, f in enumerate(factor_list)} for i in range(n)]

@@ -1,0 +1,279 @@
+"""Running a campaign on Dask: a LocalCluster by default, any Dask scheduler when given one.
+
+The client makes every case (design.py), submits one task per case, and writes the rows as cases
+finish: every ``FLUSH_ROWS`` rows or ``FLUSH_SECONDS`` seconds a Parquet part goes to
+``DIR/parts/`` (written under a temporary name, then renamed: a ``kill -9`` loses at most the
+rows not yet flushed). At the end the parts are folded into ``DIR/results.parquet``, the last row
+of each case winning. ``--resume`` runs the cases whose content hash has no ``ok`` row yet.
+
+In the worker (``run_case``) each case is one ``orchestrator.simulate`` of the system with the
+case's parameters, recording only the signals the metrics read, no log unless asked; the checked
+system is kept per worker process, so a case costs its FMUs' instantiation and its steps.
+Faults are rows: an FMU error or a diverging state is ``fault`` with its reason; a run past the
+time limit is ``timeout``; a worker process that dies inside a case (segfault, abort) makes Dask
+retry the case on another worker, and after ``retries`` deaths the case is ``crashed``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import socket
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics as metric_kinds
+
+FLUSH_ROWS, FLUSH_SECONDS = 64, 5.0
+RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json", "logs"
+STATUSES = ("ok", "fault", "timeout", "crashed")
+# Test-only fault injection (tests/test_campaigns.py): abort the worker process inside a case.
+ABORT_CASE = "ORCHESTRATOR_TEST_ABORT_CASE"            # "<index>": every attempt
+ABORT_CASE_ONCE = "ORCHESTRATOR_TEST_ABORT_CASE_ONCE"  # "<index>:<marker file>": the first attempt
+
+
+# --- in the worker ----------------------------------------------------------------------------------
+_systems: dict = {}
+
+
+def _system(payload: dict):
+    """The checked system of this campaign, made once per worker process."""
+    from ..api import check, load
+    key = (payload["system"], tuple(payload["experiment"]))
+    system = _systems.get(key)
+    if system is None:
+        start, stop, step, algorithm = payload["experiment"]
+        system = check(load(payload["system"]).with_experiment(stop=stop, step=step, algorithm=algorithm))
+        _systems.clear()
+        _systems[key] = system
+    return system
+
+
+def _inject_faults(index: int) -> None:
+    if os.environ.get(ABORT_CASE) == str(index):
+        os.abort()
+    once = os.environ.get(ABORT_CASE_ONCE, "")
+    if once.split(":", 1)[0] == str(index):
+        marker = Path(once.split(":", 1)[1])
+        if not marker.exists():
+            marker.write_text("aborted once\n")
+            os.abort()
+
+
+def run_case(payload: dict) -> dict:
+    """One case: simulate, compute the metrics, return its row."""
+    from ..api import TIMEOUT, simulate
+    from ..errors import InvalidSystem
+
+    case = payload["case"]
+    _inject_faults(case["index"])
+    wall0 = time.perf_counter()
+    row = {"status": "ok", "reason": ""}
+    log = None
+    if payload["keep_logs"] == "all":
+        log = Path(payload["log_dir"]) / f"{case['index']:06d}_{case['key']}.mcap"
+    try:
+        system = _system(payload).with_parameters(case["parameters"])
+        result = simulate(system, record=payload["signals"], output=log, build=False,
+                          timeout=payload["timeout_s"], handle_signals=False)
+        if not result.completed:
+            row["status"] = "timeout" if result.reason.startswith(TIMEOUT) else "fault"
+            row["reason"] = result.reason
+            if payload["keep_logs"] == "failed":  # the same run again, with its log (runs are deterministic)
+                log = Path(payload["log_dir"]) / f"{case['index']:06d}_{case['key']}.mcap"
+                simulate(system, record=None, output=log, build=False, timeout=payload["timeout_s"],
+                         handle_signals=False)
+        row.update(metric_kinds.compute(result, payload["metrics"]))
+        row["steps"] = result.steps
+        row["loop_s"] = result.timings.get("loop", math.nan)
+    except InvalidSystem as err:
+        row.update(status="fault", reason="; ".join(err.problems.errors))
+    row["log"] = str(log) if log is not None and log.exists() else ""
+    row["wall_s"] = time.perf_counter() - wall0
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row
+
+
+# --- in the client ---------------------------------------------------------------------------------
+class CampaignError(Exception):
+    """The campaign cannot start (exit 2): the message says why and what to do."""
+
+
+def versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+    out = {"python": platform.python_version()}
+    for pkg in ("auv-heading-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "piqp", "mcap", "dask",
+                "distributed", "pandas", "pyarrow"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def read_rows(out_dir: Path):
+    """Every row written so far (results.parquet and the parts), the last one of each case kept."""
+    import pandas as pd
+    files = []
+    if (out_dir / RESULTS).is_file():
+        files.append(out_dir / RESULTS)
+    files += sorted((out_dir / PARTS).glob("*.parquet")) if (out_dir / PARTS).is_dir() else []
+    frames = [pd.read_parquet(f) for f in files]
+    frames = [f for f in frames if len(f)]
+    if not frames:
+        return pd.DataFrame()
+    rows = pd.concat(frames, ignore_index=True)
+    rows = rows.sort_values(["finished"], kind="stable").drop_duplicates("case", keep="last")
+    return rows.sort_values("index").reset_index(drop=True)
+
+
+class _Writer:
+    """Rows to Parquet parts, each written whole under a temporary name and then renamed."""
+
+    def __init__(self, out_dir: Path, run: int):
+        self.parts = out_dir / PARTS
+        self.parts.mkdir(parents=True, exist_ok=True)
+        self.run, self.sequence, self.pending, self.last = run, 0, [], time.monotonic()
+
+    def add(self, row: dict) -> None:
+        self.pending.append(row)
+        if len(self.pending) >= FLUSH_ROWS or time.monotonic() - self.last >= FLUSH_SECONDS:
+            self.flush()
+
+    def flush(self) -> None:
+        self.last = time.monotonic()
+        if not self.pending:
+            return
+        import pandas as pd
+        frame = pd.DataFrame(self.pending)
+        self.sequence += 1
+        final = self.parts / f"run{self.run:03d}-{self.sequence:06d}.parquet"
+        staged = final.with_suffix(".tmp")
+        frame.to_parquet(staged, index=False)
+        os.replace(staged, final)
+        self.pending = []
+
+
+def fold(out_dir: Path) -> int:
+    """Fold the parts into results.parquet (atomically) and remove them; returns the rows."""
+    rows = read_rows(out_dir)
+    if len(rows):
+        staged = out_dir / (RESULTS + ".tmp")
+        rows.to_parquet(staged, index=False)
+        os.replace(staged, out_dir / RESULTS)
+    for part in sorted((out_dir / PARTS).glob("*.parquet")) if (out_dir / PARTS).is_dir() else []:
+        part.unlink()
+    return len(rows)
+
+
+def _row_base(campaign, case, run: int) -> dict:
+    row = {"case": case.key, "index": case.index}
+    for name, value in case.factors.items():
+        row[name] = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    for target, value in case.parameters.items():
+        row[target] = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    row["run"] = run
+    return row
+
+
+def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | None = None,
+        resume: bool = False, progress: bool | None = None, announce=print) -> dict:
+    """Run the campaign's missing cases; returns counts by status. Ctrl-C stops cleanly."""
+    import dask
+    from distributed import Client, LocalCluster, as_completed
+    from distributed.client import FutureCancelledError
+
+    out_dir = Path(out_dir)
+    if (out_dir / CAMPAIGN_JSON).is_file() and not resume:
+        raise CampaignError(f"{out_dir} already holds a campaign: add --resume to run its missing cases, "
+                            f"or give another -o")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CampaignError(f"{out_dir} is not a directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / LOGS).mkdir(exist_ok=True)
+    existing = read_rows(out_dir)
+    done = set(existing.loc[existing["status"] == "ok", "case"]) if len(existing) else set()
+    run_number = int(existing["run"].max()) + 1 if len(existing) else 1
+    todo = [c for c in campaign.cases if c.key not in done]
+    record = {**campaign.resolved(), "versions": versions(), "case_keys": [c.key for c in campaign.cases],
+              "runs": run_number, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    staged = out_dir / (CAMPAIGN_JSON + ".tmp")
+    staged.write_text(json.dumps(record, indent=1, default=str))
+    os.replace(staged, out_dir / CAMPAIGN_JSON)
+    counts = {s: 0 for s in STATUSES}
+    if not todo:
+        fold(out_dir)
+        announce(f"{campaign.name}: all {len(campaign.cases)} cases are done; nothing to run")
+        return {"ran": 0, "cases": len(campaign.cases), **counts}
+
+    system = campaign.system
+    common = {"system": str(system.path), "experiment": [system.start, system.stop, system.step, system.algorithm],
+              "metrics": campaign.metrics, "signals": metric_kinds.signals(campaign.metrics),
+              "keep_logs": campaign.keep_logs, "log_dir": str((out_dir / LOGS).resolve()),
+              "timeout_s": campaign.timeout_s}
+    cluster = None
+    with dask.config.set({"distributed.scheduler.allowed-failures": campaign.retries}):
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            import logging
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+            client = Client(cluster)
+    writer = _Writer(out_dir, run_number)
+    bar = None
+    interrupted = False
+    try:
+        announce(f"{campaign.name}: {len(todo)} of {len(campaign.cases)} cases to run on "
+                 f"{len(client.scheduler_info()['workers'])} workers; dashboard {client.dashboard_link}")
+        if progress is None:
+            progress = sys.stderr.isatty()
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=len(todo), desc=campaign.name, unit="case", file=sys.stderr)
+        by_key = {}
+        futures = []
+        for case in todo:
+            payload = {**common, "case": {"index": case.index, "key": case.key, "factors": case.factors,
+                                          "parameters": case.parameters}}
+            future = client.submit(run_case, payload, key=f"case-{case.key}-run{run_number}", pure=False)
+            by_key[future.key] = case
+            futures.append(future)
+        for future in as_completed(futures):
+            case = by_key[future.key]
+            row = _row_base(campaign, case, run_number)
+            try:
+                row.update(future.result())
+            except FutureCancelledError:
+                continue
+            except Exception as err:  # KilledWorker after `retries` deaths, or a bug in run_case
+                killed = type(err).__name__ == "KilledWorker"
+                row.update(status="crashed" if killed else "fault",
+                           reason=(f"the worker process died in this case {campaign.retries + 1} times"
+                                   if killed else f"{type(err).__name__}: {err}"))
+            row["finished"] = time.time()
+            counts[row["status"]] += 1
+            writer.add(row)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failed=sum(v for k, v in counts.items() if k != "ok"), refresh=False)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        writer.flush()
+        if bar is not None:
+            bar.close()
+        try:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        except Exception:
+            pass
+    total = fold(out_dir)
+    summary = {"ran": sum(counts.values()), "cases": len(campaign.cases), "rows": total,
+               "interrupted": interrupted, **counts}
+    return summary
