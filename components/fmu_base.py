@@ -10,6 +10,7 @@ outputs keep their last good values, so a host never reads NaN.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -93,17 +94,22 @@ def calculated(name, start, unit=None, description="", **kw) -> Var:
 
 
 ACTUATOR_LIMITS = ("delta_max", "delta_rate_max", "u_bow_max", "u_bow_rate_max")
+# FMI 2.0 min/max are inclusive: "> 0" is declared as min = the smallest positive double.
+POSITIVE = sys.float_info.min
+GT0, GE0, LE0 = {"min": POSITIVE}, {"min": 0.0}, {"max": 0.0}
+
+# unit, description, valid range (as VehicleModel.validate checks it)
 _NOMINAL_TEXT = {
-    "m33": ("kg.m2", "yaw inertia with added inertia, I_z - N_rdot"),
-    "N_ur": ("kg.m", "linear yaw damping coefficient (N_ur U r)"),
-    "N_rr": ("kg.m2", "quadratic yaw damping coefficient (N_rr |r| r)"),
-    "N_uud": ("kg/rad", "rudder effectiveness b_rudder = N_uud U^2"),
-    "b0": ("N.m", "bow thruster moment at zero speed"),
-    "alpha": ("s2/m2", "bow thruster decay, b_bow = b0 exp(-alpha U^2)"),
-    "delta_max": ("rad", "rudder amplitude limit"),
-    "delta_rate_max": ("rad/s", "rudder rate limit"),
-    "u_bow_max": ("1", "bow thruster command limit"),
-    "u_bow_rate_max": ("1/s", "bow thruster command rate limit"),
+    "m33": ("kg.m2", "yaw inertia with added inertia, I_z - N_rdot", GT0),
+    "N_ur": ("kg.m", "linear yaw damping coefficient (N_ur U r)", LE0),
+    "N_rr": ("kg.m2", "quadratic yaw damping coefficient (N_rr |r| r)", LE0),
+    "N_uud": ("kg/rad", "rudder effectiveness b_rudder = N_uud U^2", GE0),
+    "b0": ("N.m", "bow thruster moment at zero speed", GE0),
+    "alpha": ("s2/m2", "bow thruster decay, b_bow = b0 exp(-alpha U^2)", GE0),
+    "delta_max": ("rad", "rudder amplitude limit", GT0),
+    "delta_rate_max": ("rad/s", "rudder rate limit", GT0),
+    "u_bow_max": ("1", "bow thruster command limit", GT0),
+    "u_bow_rate_max": ("1/s", "bow thruster command rate limit", GT0),
 }
 
 
@@ -116,12 +122,18 @@ def nominal_model_variables(fields: tuple[str, ...]) -> tuple[Var, ...]:
     """Parameters of a component's own nominal model; ``fields`` are VehicleModel fields."""
     v = VehicleModel()
     return tuple(param(nominal_name(f), float(getattr(v, f)), _NOMINAL_TEXT[f][0],
-                       f"Nominal model: {_NOMINAL_TEXT[f][1]}") for f in fields)
+                       f"Nominal model: {_NOMINAL_TEXT[f][1]}", **_NOMINAL_TEXT[f][2]) for f in fields)
 
 
 def nominal_model(slave, fields: tuple[str, ...]) -> VehicleModel:
-    """The component's own VehicleModel from the parameters nominal_model_variables declared."""
-    return VehicleModel(**{f: getattr(slave, nominal_name(f)) for f in fields})
+    """The component's own VehicleModel from the parameters nominal_model_variables declared; a
+    refusal names the parameter as the FMU calls it (m33_hat, not m33)."""
+    model = VehicleModel(**{f: getattr(slave, nominal_name(f)) for f in fields})
+    try:
+        model.validate()
+    except ParameterError as err:
+        raise err.renamed(nominal_name(err.name)) from None
+    return model
 
 
 class _UnitReal(Real):
@@ -141,9 +153,9 @@ class _UnitReal(Real):
             if display:
                 real.set("displayUnit", next(iter(display)))
         if spec.min is not None:
-            real.set("min", f"{spec.min:.16g}")
+            real.set("min", repr(float(spec.min)))  # repr: the exact double back
         if spec.max is not None:
-            real.set("max", f"{spec.max:.16g}")
+            real.set("max", repr(float(spec.max)))
         return node
 
 

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from . import FMU_NAMES
 from .allocation import AllocatorParameters, QPAllocator, RudderOnlyAllocator, RudderOnlyParameters
-from .fmu_base import (AuvSlave, calculated, inp, local, nominal_model, nominal_model_variables, out,
+from .fmu_base import (GE0, GT0, LE0, AuvSlave, calculated, inp, local, nominal_model,
+                       nominal_model_variables, out,
                        param)
 from .physics import (HULL_LENGTH, I_Z, N_RDOT, NPRIME_DELTA, RHO, ParameterError, VehicleModel,
                       rudder_coefficient)
@@ -51,29 +52,29 @@ class Plant(AuvSlave):
     VARIABLES = (
         param("I_z", I_Z, "kg.m2", "Rigid-body yaw moment of inertia"),
         param("N_rdot", N_RDOT, "kg.m2", "Added yaw inertia (negative); m33 = I_z - N_rdot"),
-        param("N_ur", _V.N_ur, "kg.m", "Linear yaw damping: d33 = -N_ur U - N_rr |r|"),
-        param("N_rr", _V.N_rr, "kg.m2", "Quadratic (cross-flow) yaw damping"),
-        param("rho", RHO, "kg/m3", "Water density"),
-        param("L", HULL_LENGTH, "m", "Hull length"),
-        param("Nprime_delta", NPRIME_DELTA, "1", "Rudder moment coefficient; N_uud = 0.5 rho L^3 N'_delta"),
-        param("b0", _V.b0, "N.m", "Bow thruster moment at zero speed"),
-        param("alpha", _V.alpha, "s2/m2", "Bow thruster decay: b_bow = b0 exp(-alpha U^2)"),
-        param("delta_max", _V.delta_max, "rad", "Rudder amplitude limit"),
-        param("delta_rate_max", _V.delta_rate_max, "rad/s", "Rudder rate limit"),
-        param("T_delta", _P.T_delta, "s", "Rudder servo time constant"),
-        param("u_bow_max", _V.u_bow_max, "1", "Bow thruster command limit"),
-        param("u_bow_rate_max", _V.u_bow_rate_max, "1/s", "Bow thruster rate limit"),
-        param("T_bow", _P.T_bow, "s", "Bow thruster time constant"),
-        param("T_U", _P.T_U, "s", "Surge speed time constant (U follows U_cmd)"),
-        param("A_d", _P.A_d, "N.m", "Disturbance amplitude: tau_dist = A_d sin(2 pi t / T_d + phase_d)"),
-        param("T_d", _P.T_d, "s", "Disturbance period"),
+        param("N_ur", _V.N_ur, "kg.m", "Linear yaw damping: d33 = -N_ur U - N_rr |r|", **LE0),
+        param("N_rr", _V.N_rr, "kg.m2", "Quadratic (cross-flow) yaw damping", **LE0),
+        param("rho", RHO, "kg/m3", "Water density", **GT0),
+        param("L", HULL_LENGTH, "m", "Hull length", **GT0),
+        param("Nprime_delta", NPRIME_DELTA, "1", "Rudder moment coefficient; N_uud = 0.5 rho L^3 N'_delta", **GE0),
+        param("b0", _V.b0, "N.m", "Bow thruster moment at zero speed", **GE0),
+        param("alpha", _V.alpha, "s2/m2", "Bow thruster decay: b_bow = b0 exp(-alpha U^2)", **GE0),
+        param("delta_max", _V.delta_max, "rad", "Rudder amplitude limit", **GT0),
+        param("delta_rate_max", _V.delta_rate_max, "rad/s", "Rudder rate limit", **GT0),
+        param("T_delta", _P.T_delta, "s", "Rudder servo time constant", **GT0),
+        param("u_bow_max", _V.u_bow_max, "1", "Bow thruster command limit", **GT0),
+        param("u_bow_rate_max", _V.u_bow_rate_max, "1/s", "Bow thruster rate limit", **GT0),
+        param("T_bow", _P.T_bow, "s", "Bow thruster time constant", **GT0),
+        param("T_U", _P.T_U, "s", "Surge speed time constant (U follows U_cmd)", **GT0),
+        param("A_d", _P.A_d, "N.m", "Disturbance amplitude: tau_dist = A_d sin(2 pi t / T_d + phase_d)", **GE0),
+        param("T_d", _P.T_d, "s", "Disturbance period", **GT0),
         param("phase_d", _P.phase_d, "rad", "Disturbance phase"),
         param("psi0", _X.psi, "rad", "Initial heading"),
         param("r0", _X.r, "rad/s", "Initial yaw rate"),
-        param("U0", _X.U, "m/s", "Initial surge speed"),
+        param("U0", _X.U, "m/s", "Initial surge speed", **GE0),
         param("delta0", _X.delta, "rad", "Initial rudder angle"),
         param("u_bow0", _X.u_bow, "1", "Initial bow thruster state"),
-        param("h_max", _P.h_max, "s", "Largest internal RK4 step (the step is split evenly)"),
+        param("h_max", _P.h_max, "s", "Largest internal RK4 step (the step is split evenly)", **GT0),
         calculated("m33", _V.m33, "kg.m2", "Total yaw inertia I_z - N_rdot"),
         calculated("N_uud", _V.N_uud, "kg/rad", "Rudder effectiveness coefficient 0.5 rho L^3 N'_delta"),
         inp("delta_cmd", 0.0, "rad", "Rudder angle command"),
@@ -119,11 +120,11 @@ class SMC(AuvSlave):
     description = ("Sliding-mode heading controller (corrected law): "
                    "tau_c = m33_hat (psi_d_ddot - lambda e_dot) + d33_hat r - K switch(s / phi)")
     VARIABLES = (
-        param("lambda", _SMC.lam, "1/s", "Sliding surface slope: s = e_dot + lambda e", min=0.0),
-        param("K", _SMC.K, "N.m", "Switching gain when gain_schedule = 'constant'"),
-        param("K_factor", _SMC.K_factor, "1", "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max'"),
+        param("lambda", _SMC.lam, "1/s", "Sliding surface slope: s = e_dot + lambda e", **GT0),
+        param("K", _SMC.K, "N.m", "Switching gain when gain_schedule = 'constant' (> 0 then)"),
+        param("K_factor", _SMC.K_factor, "1", "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max' (> 0 then)"),
         param("gain_schedule", _SMC.gain_schedule, None, "'constant' (K) or 'tau_max' (K_factor * tau_max_hat(U))"),
-        param("phi", _SMC.phi, "rad/s", "Boundary layer width"),
+        param("phi", _SMC.phi, "rad/s", "Boundary layer width", **GT0),
         param("switching", _SMC.switching, None, "Switching function: 'sign', 'sat' or 'tanh'"),
         *nominal_model_variables(SMC_MODEL),
         *CONTROLLER_INPUTS,
@@ -154,9 +155,9 @@ class PID(AuvSlave):
     description = ("PID heading controller (paper's baseline): tau_c = -(Kp e + Ki int e + Kd e_dot), "
                    "conditional-integration anti-windup against tau_max_hat(U)")
     VARIABLES = (
-        param("Kp", _PID.Kp, "N.m/rad", "Proportional gain"),
-        param("Ki", _PID.Ki, "N.m/(rad.s)", "Integral gain"),
-        param("Kd", _PID.Kd, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot)"),
+        param("Kp", _PID.Kp, "N.m/rad", "Proportional gain", **GE0),
+        param("Ki", _PID.Ki, "N.m/(rad.s)", "Integral gain", **GE0),
+        param("Kd", _PID.Kd, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot)", **GE0),
         *nominal_model_variables(PID_MODEL),
         *CONTROLLER_INPUTS,
         out("tau_c", 0.0, "N.m", "Commanded yaw moment"),
@@ -193,9 +194,9 @@ class Allocator(_AllocatorSlave):
                    "min W (B u - tau_c)^2 + u'Qu in normalised commands, amplitude and rate limits, "
                    "speed-dependent B(U)")
     VARIABLES = (
-        param("W", _QP.W, "1/(N.m)2", "Weight of the moment error"),
-        param("Q_rudder", _QP.Q_rudder, "1", "Weight of the normalised rudder command delta/delta_max"),
-        param("Q_bow", _QP.Q_bow, "1", "Weight of the normalised bow command u_bow/u_bow_max"),
+        param("W", _QP.W, "1/(N.m)2", "Weight of the moment error", **GT0),
+        param("Q_rudder", _QP.Q_rudder, "1", "Weight of the normalised rudder command delta/delta_max", **GT0),
+        param("Q_bow", _QP.Q_bow, "1", "Weight of the normalised bow command u_bow/u_bow_max", **GT0),
         *nominal_model_variables(ALLOCATOR_MODEL),
         param("delta0", 0.0, "rad", "Previous rudder command at the start"),
         param("u_bow0", 0.0, "1", "Previous bow command at the start"),
@@ -216,7 +217,7 @@ class RudderAllocator(_AllocatorSlave):
                    "delta_cmd = sat(tau_c / b_rudder(U)), rate limited; bow thruster at zero")
     VARIABLES = (
         *nominal_model_variables(RUDDER_MODEL),
-        param("U_min", _RUDDER.U_min, "m/s", "Speed floor for dividing by b_rudder(U)"),
+        param("U_min", _RUDDER.U_min, "m/s", "Speed floor for dividing by b_rudder(U)", **GT0),
         param("delta0", 0.0, "rad", "Previous rudder command at the start"),
         *ALLOCATOR_PORTS,
     )
@@ -236,10 +237,10 @@ class Reference(AuvSlave):
         param("speed_table", _REF.speed_table, None, "Commanded speed profile, 'time_s speed_m/s; ...'"),
         param("speed_interpolation", _REF.speed_interpolation, None, "'previous' (steps) or 'linear'"),
         param("use_reference_model", _REF.use_reference_model, None, "Filter the heading through the reference model"),
-        param("wn", _REFMODEL.wn, "rad/s", "Reference model natural frequency"),
-        param("zeta", _REFMODEL.zeta, "1", "Reference model relative damping"),
-        param("rate_max", _REFMODEL.rate_max, "rad/s", "Reference model yaw-rate limit"),
-        param("accel_max", _REFMODEL.accel_max, "rad/s2", "Reference model yaw-acceleration limit"),
+        param("wn", _REFMODEL.wn, "rad/s", "Reference model natural frequency", **GT0),
+        param("zeta", _REFMODEL.zeta, "1", "Reference model relative damping", **GT0),
+        param("rate_max", _REFMODEL.rate_max, "rad/s", "Reference model yaw-rate limit", **GT0),
+        param("accel_max", _REFMODEL.accel_max, "rad/s2", "Reference model yaw-acceleration limit", **GT0),
         out("psi_d", 0.0, "rad", "Desired heading"),
         out("psi_d_dot", 0.0, "rad/s", "Desired yaw rate"),
         out("psi_d_ddot", 0.0, "rad/s2", "Desired yaw acceleration"),

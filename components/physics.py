@@ -104,7 +104,11 @@ class ParameterError(ValueError):
 
     def __init__(self, name: str, value, valid: str):
         super().__init__(f"parameter '{name}' = {value!r} is invalid: valid is {valid}")
-        self.name = name
+        self.name, self.value, self.valid = name, value, valid
+
+    def renamed(self, name: str) -> "ParameterError":
+        """The same refusal under the name the FMU gives the parameter."""
+        return ParameterError(name, self.value, self.valid)
 
 
 def require_finite(name: str, value: float) -> None:

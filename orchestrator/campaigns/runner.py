@@ -28,7 +28,7 @@ import numpy as np
 
 from . import metrics as metric_kinds
 
-FLUSH_ROWS, FLUSH_SECONDS = 64, 5.0
+FLUSH_ROWS, FLUSH_SECONDS = 16, 2.0
 RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json", "logs"
 STATUSES = ("ok", "fault", "timeout", "crashed")
 # Test-only fault injection (tests/test_campaigns.py): abort the worker process inside a case.

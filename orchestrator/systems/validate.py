@@ -7,6 +7,7 @@ on.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
@@ -185,7 +186,21 @@ def _check_value(problems, where, comp, table, name, value) -> None:
         if not math.isfinite(value):
             problems.error(where, f"'{comp}.{name}' = {value!r}: valid is a finite number")
         elif var.min is not None and value < float(var.min) or var.max is not None and value > float(var.max):
-            problems.error(where, f"'{comp}.{name}' = {value!r} is outside its range [{var.min}, {var.max}]")
+            problems.error(where, f"'{comp}.{name}' = {value!r} is outside the range its FMU declares: "
+                                  f"valid is {declared_range(var)}")
+
+
+def declared_range(var) -> str:
+    """A variable's min/max as a reader says it; min = the smallest positive double means > 0
+    (FMI 2.0 bounds are inclusive, so that is how an FMU declares a strict bound)."""
+    parts = []
+    if var.min is not None:
+        low = float(var.min)
+        parts.append("> 0" if low == sys.float_info.min else f">= {low:g}")
+    if var.max is not None:
+        high = float(var.max)
+        parts.append("< 0" if high == -sys.float_info.min else f"<= {high:g}")
+    return " and ".join(parts)
 
 
 def algebraic_loop(system: System, mds: dict) -> list[str] | None:
