@@ -19,8 +19,8 @@ import tempfile
 from pathlib import Path
 
 from components import FMU_NAMES
-from components.pythonfmu_workarounds import (ENTRY_POINT, SHIM_SOURCE, compile_status_shim,
-                                              entry_module_name, install_status_shim, package_name)
+from components.pythonfmu_workarounds import (ENTRY_POINT, compile_native_layer, entry_module_name,
+                                              install_native_layer, package_name)
 
 HERE = Path(__file__).resolve().parent
 STAMP = ".build-stamp.json"
@@ -81,14 +81,14 @@ def build(dest: Path = HERE / "fmus", names=FMU_NAMES, force: bool = False,
         for path in source_files(src):
             if path.suffix == ".py":
                 shutil.copy2(path, pkg_dir / path.name)
-        shim = compile_status_shim(src / "native" / SHIM_SOURCE, tmp, quiet)
+        native = compile_native_layer(src / "native", tmp, quiet)
         for name in todo:
             script = tmp / f"{entry_module_name(name, digest)}.py"
             script.write_text(ENTRY_POINT.format(name=name, pkg=pkg))
             target = dest / f"{name}.fmu"
             FmuBuilder.build_FMU(script, dest=target, project_files=[pkg_dir])
-            if shim is not None:
-                install_status_shim(target, name, shim)
+            if native is not None:
+                install_native_layer(target, name, *native)
             built.append(target)
             stamp = _read_stamp(dest)
             stamp[name] = digest

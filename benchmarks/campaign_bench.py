@@ -136,7 +136,7 @@ def main() -> int:
     print(f"  (2) campaign, 2 workers: {two['wall_s']:.1f} s", flush=True)
     sub = with_subprocesses(path, 2)
     print(f"  (3) process pool of 2 running the CLI per case: {sub['wall_s']:.1f} s", flush=True)
-    same = all(abs(a[m["name"]] - b) <= 1e-9 * max(1.0, abs(b)) or (a[m["name"]] != a[m["name"]] and b != b)
+    same = all(a[m["name"]] == b or abs(a[m["name"]] - b) <= 1e-9 * max(1.0, abs(b)) or (a[m["name"]] != a[m["name"]] and b != b)
                for a, (_, row) in zip(sub["rows"], two["rows"].iterrows()) for m in METRICS for b in [row[m["name"]]])
     rows = two["rows"]
     per_case_in_worker = float((rows["wall_s"] - rows["loop_s"]).mean())

@@ -21,7 +21,7 @@ from pythonfmu import Boolean, DefaultExperiment, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 from .physics import ParameterError, VehicleModel
-from .pythonfmu_workarounds import has_status_shim
+from .pythonfmu_workarounds import has_native_layer
 
 VERSION = "0.1.0"
 AUTHOR = "AUV heading co-simulation contributors"
@@ -201,7 +201,7 @@ class AuvSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.model = None
         self.fmi_status = FMI2_OK
-        self._shimmed = has_status_shim(kwargs.get("resources"))
+        self._shimmed = has_native_layer(kwargs.get("resources"))
         self.register_variable(Integer(STATUS_VARIABLE, causality=Fmi2Causality.local,
                                        variability=Fmi2Variability.discrete, initial=Fmi2Initial.exact,
                                        description="FMI status of this instance: 0 ok, 3 error "

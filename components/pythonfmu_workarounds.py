@@ -12,14 +12,19 @@
    ``ENTRY_POINT``): balanced for any number of instantiations, so long-lived processes
    (campaign workers) have no cap. The re-run would also define a new class each time, which
    stays alive (about 2 kB per instantiation); it hands back the class made at import instead.
-3. The status shim. A Python exception in pythonfmu becomes fmi2Fatal, after which pythonfmu
-   releases the instance's references twice (a host crashed after about 47 refusals). So refusals
-   never raise: they log and set ``fmi_status``, and a small C library in front of pythonfmu's
-   (``native/fmi2_status_shim.c``, compiled at build time where a C compiler exists) reports
-   fmi2Error (``compile_status_shim``, ``install_status_shim``, ``has_status_shim``).
-4. Exit. pythonfmu's library finalizes the interpreter in a static destructor that reads freed
-   memory (pythonfmu #228, #229) and aborts about one process in a hundred at exit; this
-   project's command-line entry points leave with ``orchestrator.lifecycle.leave``.
+3. The native layer. pythonfmu 0.7's binary cannot load in a host that is not Python (it does
+   not link libpython), turns every Python exception into fmi2Fatal and then releases the
+   instance's references twice, and finalizes the interpreter in a static destructor that reads
+   a shared_ptr already destroyed (pythonfmu #228, #229): an abort at exit about one process in a
+   hundred, in any host. On linux64 the FMUs therefore run on this project's own FMI-to-Python
+   layer (``native/fmi2_loader.c``, the FMU's binary, which finds the Python runtime recorded in
+   resources/python-runtime.txt, and ``native/fmi2_python.c``, which drives the Fmi2Slave):
+   ``compile_native_layer``, ``install_native_layer``, ``has_native_layer``. pythonfmu still
+   writes the model description and the resources. Refusals never raise: they log and set
+   ``fmi_status``, which the layer reports as fmi2Error (win64 keeps pythonfmu's binary, where a
+   refusal is an exception and so fmi2Fatal).
+4. Exit. With the native layer nothing runs at exit. ``orchestrator.lifecycle.leave`` is kept for
+   the FMUs of other tools and win64's pythonfmu binary; docs/interop.md has the measurements.
 """
 from __future__ import annotations
 
@@ -59,28 +64,28 @@ def entry_module_name(name: str, digest: str) -> str:
     return f"{name}_{digest[:12]}"
 
 
-SHIM_SOURCE = "fmi2_status_shim.c"
-SHIM_PLATFORM = "linux64"
-REAL_LIBRARY = "pythonfmu-export.so"
+NATIVE_PLATFORM = "linux64"
+LOADER_SOURCE, IMPLEMENTATION_SOURCE = "fmi2_loader.c", "fmi2_python.c"
+IMPLEMENTATION = "fmi2_python.so"
+PYTHONFMU_LIBRARY = "pythonfmu-export.so"
+RUNTIME_FILE = "python-runtime.txt"
+PACKAGES = ("numpy", "piqp")  # what the models import beyond the standard library
 
 
-def has_status_shim(resources: str | None) -> bool:
-    """True when build_fmus.py installed the status shim beside pythonfmu's binary.
-
-    With the shim, a refusal sets ``fmi_status`` and returns: the shim reports fmi2Error. Without
-    it, only a Python exception makes the call fail (pythonfmu reports fmi2Fatal, and mishandles
-    the references of an instance that raised, so the shim is the path to rely on).
-    """
+def has_native_layer(resources: str | None) -> bool:
+    """True when the FMU runs on this project's native layer (linux64), which reports a refusal
+    (``fmi_status`` set, no exception) as fmi2Error. Without it (pythonfmu's own binary, win64),
+    only a Python exception makes the call fail, as fmi2Fatal."""
     if not resources:
         return False
-    binaries = Path(resources).parent / "binaries"
-    return (binaries / SHIM_PLATFORM / REAL_LIBRARY).is_file()
+    return (Path(resources).parent / "binaries" / NATIVE_PLATFORM / IMPLEMENTATION).is_file()
 
 
-def compile_status_shim(source: Path, workdir: Path, quiet: bool) -> Path | None:
-    """Compile the fmi2Fatal -> fmi2Error shim for linux64, if a C compiler exists.
+def compile_native_layer(native: Path, workdir: Path, quiet: bool) -> tuple[Path, Path] | None:
+    """Compile the loader and the FMI-to-Python layer for linux64, if a C compiler exists.
 
-    Without one the FMUs keep pythonfmu's own binary, whose refusals come back as fmi2Fatal.
+    Without one the FMUs keep pythonfmu's own binary: they then need a Python host, report
+    refusals as fmi2Fatal, and may abort at exit (the reasons at the top of this module).
     """
     import fmpy
 
@@ -88,28 +93,57 @@ def compile_status_shim(source: Path, workdir: Path, quiet: bool) -> Path | None
         return None
     compiler = shutil.which("cc") or shutil.which("gcc")
     headers = Path(fmpy.__file__).parent / "c-code"
-    if compiler is None or not (headers / "fmi2Functions.h").is_file():
+    python_headers = Path(sysconfig.get_paths()["include"])
+    if compiler is None or not (headers / "fmi2Functions.h").is_file() or not (python_headers / "Python.h").is_file():
         if not quiet:
-            print("build_fmus: no C compiler: FMUs report refusals as fmi2Fatal, not fmi2Error",
-                  file=sys.stderr)
+            print("build_fmus: no C compiler or Python headers: the FMUs keep pythonfmu's binary "
+                  "(Python hosts only, refusals as fmi2Fatal)", file=sys.stderr)
         return None
-    out = workdir / "shim.so"
+    flags = ["-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", f"-I{headers}"]
+    loader, implementation = workdir / "loader.so", workdir / IMPLEMENTATION
+    # The loader must export the fmi2 functions: it is built without -fvisibility=hidden.
     subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}",
-                    f'-DREAL_LIBRARY="{REAL_LIBRARY}"', "-DSTATUS_VR=0", str(source), "-o", str(out), "-ldl"],
+                    f'-DIMPLEMENTATION="{IMPLEMENTATION}"', str(native / LOADER_SOURCE), "-o", str(loader), "-ldl"],
                    check=True)
-    return out
+    subprocess.run([compiler, *flags, f"-I{python_headers}", str(native / IMPLEMENTATION_SOURCE), "-o",
+                    str(implementation)], check=True)
+    return loader, implementation
 
 
-def install_status_shim(fmu: Path, model_identifier: str, shim: Path) -> None:
-    """Make the shim the FMU's linux64 binary, with pythonfmu's library beside it."""
-    binary = f"binaries/{SHIM_PLATFORM}/{model_identifier}.so"
+def python_runtime() -> str:
+    """resources/python-runtime.txt: what the loader needs to start this Python in a C host."""
+    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
+    names = [sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")]
+    library = next((str(libdir / n) for n in names if n and n.endswith(tuple(".so" + s for s in ("", ".1.0", ".1")))
+                    and (libdir / n).is_file()), "")
+    paths = []
+    for pkg in PACKAGES:
+        try:
+            module = __import__(pkg)
+            paths.append(str(Path(module.__file__).resolve().parents[1]))
+        except ImportError:
+            pass
+    paths += [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    lines = ["# The Python runtime this FMU was built with; binaries/linux64 reads it in hosts that are not",
+             "# Python. FMU_PYTHON_LIBRARY, FMU_PYTHON_HOME and FMU_PYTHON_PATH override these lines.",
+             f"version={sys.version_info.major}.{sys.version_info.minor}", f"library={library}",
+             f"home={sys.base_prefix}", f"packages={' '.join(PACKAGES)}"]
+    lines += [f"path={p}" for p in dict.fromkeys(paths)]
+    return "\n".join(lines) + "\n"
+
+
+def install_native_layer(fmu: Path, model_identifier: str, loader: Path, implementation: Path) -> None:
+    """The loader becomes the FMU's linux64 binary with the layer beside it, in place of
+    pythonfmu's library; the runtime record goes into resources/."""
+    binary = f"binaries/{NATIVE_PLATFORM}/{model_identifier}.so"
+    dropped = f"binaries/{NATIVE_PLATFORM}/{PYTHONFMU_LIBRARY}"
     staged = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as old, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as new:
         for item in old.infolist():
-            data = old.read(item)
             if item.filename == binary:
-                new.writestr(f"binaries/{SHIM_PLATFORM}/{REAL_LIBRARY}", data)
-                new.write(shim, binary)
-            else:
-                new.writestr(item, data)
+                new.write(loader, binary)
+                new.write(implementation, f"binaries/{NATIVE_PLATFORM}/{IMPLEMENTATION}")
+            elif item.filename != dropped and item.filename != f"resources/{RUNTIME_FILE}":
+                new.writestr(item, old.read(item))
+        new.writestr(f"resources/{RUNTIME_FILE}", python_runtime())
     staged.replace(fmu)

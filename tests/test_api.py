@@ -96,9 +96,10 @@ def test_invalid_input_raises_one_exception_type_with_the_problems_validate_prin
 
 
 def test_a_refusal_is_a_failed_result_with_the_fmu_s_reason(scenario3):
-    result = orchestrator.simulate(scenario3, parameters={"controller.phi": -1.0}, record=None)
+    # A String parameter's valid values are not in the model description: the FMU itself refuses.
+    result = orchestrator.simulate(scenario3, parameters={"controller.switching": "cubic"}, record=None)
     assert not result.completed and result.exit_code == 1 and result.steps == 0
-    assert "fmi2ExitInitializationMode" in result.reason and "'phi' = -1.0" in result.reason
+    assert "fmi2ExitInitializationMode" in result.reason and "'switching' = 'cubic'" in result.reason
     assert any(comp == "controller" and status == 3 for _, comp, status, _ in result.log)
 
 

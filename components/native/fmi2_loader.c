@@ -1,0 +1,280 @@
+/* The FMU's binary (binaries/linux64/<modelIdentifier>.so): finds the Python runtime, then hands
+ * every FMI call to fmi2_python.so beside it (docs/interop.md, "The FMUs' native layer").
+ *
+ * It uses no Python symbol itself, so that any host can load it. At the first fmi2Instantiate:
+ *   1. If the process has no Python (a C or C++ host: no Py_IsInitialized symbol), it reads
+ *      resources/python-runtime.txt, written by build_fmus.py (the libpython, the interpreter's
+ *      home, the folders holding the packages the model imports), and opens that libpython with
+ *      RTLD_GLOBAL. FMU_PYTHON_LIBRARY, FMU_PYTHON_HOME and FMU_PYTHON_PATH override the record.
+ *   2. It opens fmi2_python.so, whose Python C API references then resolve against that libpython
+ *      (or the Python host's own), and asks it to start the interpreter if none runs.
+ * When something is missing, fmi2Instantiate returns NULL after a log message that says what this
+ * machine needs and which variable points elsewhere: never a crash, never Python's fatal error.
+ * Resource URIs are decoded in full (%XX), so any character a file system allows may be in them.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#ifndef IMPLEMENTATION
+#define IMPLEMENTATION "fmi2_python.so"
+#endif
+#define RUNTIME_FILE "python-runtime.txt"
+
+typedef int start_fn(const char *home, const char *paths, char *err, size_t n);
+typedef fmi2Component instantiate_fn(fmi2String, fmi2String, fmi2String, const fmi2CallbackFunctions *,
+                                     fmi2Boolean);
+
+static void *implementation;
+
+/* --- helpers -------------------------------------------------------------------------------------- */
+
+static void report(const fmi2CallbackFunctions *f, fmi2String name, const char *text)
+{
+    if (!f || !f->logger)
+        return;
+    /* the text as the format, '%' doubled: the same in hosts that format and hosts that do not */
+    size_t len = strlen(text);
+    char *escaped = malloc(2 * len + 1), *out = escaped;
+    if (!escaped)
+        return;
+    for (const char *in = text; *in; in++) {
+        if (*in == '%')
+            *out++ = '%';
+        *out++ = *in;
+    }
+    *out = '\0';
+    f->logger(f->componentEnvironment, name, fmi2Error, "logStatusError", escaped);
+    free(escaped);
+}
+
+static int hex(char c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* file:///a/b%20c, file:/a/b, file://localhost/a/b or a plain path -> /a/b c (malloc'ed) */
+static char *uri_to_path(const char *uri)
+{
+    const char *p = uri;
+    if (strncmp(p, "file:", 5) == 0) {
+        p += 5;
+        if (strncmp(p, "//", 2) == 0) {
+            p += 2;
+            if (strncmp(p, "localhost", 9) == 0)
+                p += 9;
+        }
+    }
+    char *out = malloc(strlen(p) + 1), *o = out;
+    if (!out)
+        return NULL;
+    for (; *p; p++) {
+        if (*p == '%' && hex(p[1]) >= 0 && hex(p[2]) >= 0) {
+            *o++ = (char)(hex(p[1]) * 16 + hex(p[2]));
+            p += 2;
+        } else {
+            *o++ = *p;
+        }
+    }
+    *o = '\0';
+    size_t n = strlen(out);
+    while (n > 1 && out[n - 1] == '/')
+        out[--n] = '\0';
+    return out;
+}
+
+/* This library's folder and file stem (the model identifier). */
+static int whoami(char *folder, size_t nf, char *stem, size_t ns)
+{
+    Dl_info info;
+    if (!dladdr((void *)&whoami, &info) || !info.dli_fname)
+        return -1;
+    const char *slash = strrchr(info.dli_fname, '/');
+    const char *base = slash ? slash + 1 : info.dli_fname;
+    snprintf(folder, nf, "%.*s", slash ? (int)(slash - info.dli_fname) : 1, slash ? info.dli_fname : ".");
+    snprintf(stem, ns, "%s", base);
+    char *dot = strrchr(stem, '.');
+    if (dot)
+        *dot = '\0';
+    return 0;
+}
+
+typedef struct {
+    char version[32], library[4096], home[4096], paths[16384], packages[1024];
+} Runtime;
+
+static void read_runtime(const char *resources, Runtime *rt)
+{
+    char path[4096 + 32];
+    snprintf(path, sizeof path, "%s/%s", resources, RUNTIME_FILE);
+    FILE *f = fopen(path, "r");
+    if (f) {
+        char line[16384];
+        while (fgets(line, sizeof line, f)) {
+            line[strcspn(line, "\r\n")] = '\0';
+            char *eq = strchr(line, '=');
+            if (line[0] == '#' || !eq)
+                continue;
+            *eq = '\0';
+            const char *key = line, *value = eq + 1;
+            if (!strcmp(key, "version")) snprintf(rt->version, sizeof rt->version, "%s", value);
+            else if (!strcmp(key, "library")) snprintf(rt->library, sizeof rt->library, "%s", value);
+            else if (!strcmp(key, "home")) snprintf(rt->home, sizeof rt->home, "%s", value);
+            else if (!strcmp(key, "packages")) snprintf(rt->packages, sizeof rt->packages, "%s", value);
+            else if (!strcmp(key, "path")) {
+                size_t used = strlen(rt->paths);
+                snprintf(rt->paths + used, sizeof rt->paths - used, "%s%s", used ? ":" : "", value);
+            }
+        }
+        fclose(f);
+    }
+    const char *v;
+    if ((v = getenv("FMU_PYTHON_LIBRARY")) && *v) snprintf(rt->library, sizeof rt->library, "%s", v);
+    if ((v = getenv("FMU_PYTHON_HOME")) && *v) snprintf(rt->home, sizeof rt->home, "%s", v);
+    if ((v = getenv("FMU_PYTHON_PATH")) && *v) {
+        char joined[sizeof rt->paths];
+        snprintf(joined, sizeof joined, "%s%s%s", v, rt->paths[0] ? ":" : "", rt->paths);
+        snprintf(rt->paths, sizeof rt->paths, "%s", joined);
+    }
+}
+
+/* Load the Python runtime and the implementation; NULL on success, else why (static text). */
+static const char *load(const char *resources, const char *folder, Runtime *rt, char *why, size_t n)
+{
+    read_runtime(resources, rt);
+    int hosted = dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL;
+    if (!hosted) {
+        if (!rt->library[0]) {
+            snprintf(why, n, "this FMU runs its model in Python %s inside the host process, and neither "
+                     "resources/%s nor FMU_PYTHON_LIBRARY names a libpython", rt->version, RUNTIME_FILE);
+            return why;
+        }
+        if (!dlopen(rt->library, RTLD_NOW | RTLD_GLOBAL)) {
+            snprintf(why, n, "this FMU runs its model in Python %s inside the host process and cannot load "
+                     "libpython (%s). This machine needs Python %s with its shared library and the packages "
+                     "%s; set FMU_PYTHON_LIBRARY to that libpython%s.so, FMU_PYTHON_HOME to its prefix "
+                     "(sys.base_prefix) and FMU_PYTHON_PATH to the site-packages that hold the packages",
+                     rt->version, dlerror(), rt->version, rt->packages[0] ? rt->packages : "it imports",
+                     rt->version);
+            return why;
+        }
+    }
+    char path[4096 + 64];
+    snprintf(path, sizeof path, "%s/%s", folder, IMPLEMENTATION);
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        snprintf(why, n, "cannot load %s beside this FMU's binary: %s", IMPLEMENTATION, dlerror());
+        return why;
+    }
+    start_fn *start = (start_fn *)dlsym(lib, "fmu_python_start");
+    char err[2048] = "";
+    if (!start || start(rt->home, hosted ? NULL : rt->paths, err, sizeof err) != 0) {
+        snprintf(why, n, "%s. This machine needs Python %s (home %s) with the packages %s; "
+                 "FMU_PYTHON_HOME and FMU_PYTHON_PATH point elsewhere", start ? err : "fmu_python_start missing",
+                 rt->version, rt->home, rt->packages[0] ? rt->packages : "it imports");
+        return why;
+    }
+    implementation = lib;
+    return NULL;
+}
+
+/* --- FMI ------------------------------------------------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    (void)guid; (void)loggingOn;
+    if (!functions)
+        return NULL;
+    if (type != fmi2CoSimulation) {
+        report(functions, name, "this FMU is for co-simulation only (fmi2CoSimulation)");
+        return NULL;
+    }
+    char folder[4096], stem[256], why[8192];
+    if (whoami(folder, sizeof folder, stem, sizeof stem) != 0) {
+        report(functions, name, "cannot find this FMU's binary (dladdr failed)");
+        return NULL;
+    }
+    char *resources = uri_to_path(resourceLocation ? resourceLocation : "");
+    if (!resources)
+        return NULL;
+    if (!implementation) {
+        Runtime rt;
+        memset(&rt, 0, sizeof rt);
+        const char *failed = load(resources, folder, &rt, why, sizeof why);
+        if (failed) {
+            char text[sizeof why + 512];
+            snprintf(text, sizeof text, "%s: %s", stem, failed);
+            report(functions, name, text);
+            free(resources);
+            return NULL;
+        }
+    }
+    instantiate_fn *make = (instantiate_fn *)dlsym(implementation, "fmu_python_instantiate");
+    fmi2Component c = make ? make(name, resources, stem, functions, visible) : NULL;
+    free(resources);
+    return c;
+}
+
+#define REAL(fn) ((fn##TYPE *)(implementation ? dlsym(implementation, #fn) : NULL))
+#define FORWARD(fn, params, args)                                    \
+    fmi2Status fn params                                             \
+    {                                                                \
+        static fn##TYPE *f;                                          \
+        if (!f)                                                      \
+            f = REAL(fn);                                            \
+        return f && c ? f args : fmi2Error;                          \
+    }
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    fmi2FreeInstanceTYPE *f = REAL(fmi2FreeInstance);
+    if (f && c)
+        f(c);
+}
+
+FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
+FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
+                              fmi2Boolean stopDef, fmi2Real t1), (c, tolDef, tol, t0, stopDef, t1))
+FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (c))
+FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (c))
+FORWARD(fmi2Terminate, (fmi2Component c), (c))
+FORWARD(fmi2Reset, (fmi2Component c), (c))
+FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v))
+FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (c, vr, n, v))
+FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (c, vr, n, v))
+FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (c, vr, n, v))
+FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (c, vr, n, v))
+FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v))
+FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))
+FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (c, vr, n, v))
+FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
+FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
+FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
+FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
+FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))
+FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), (c, b, n, s))
+FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                       const fmi2ValueReference k[], size_t nk, const fmi2Real dk[],
+                                       fmi2Real du[]), (c, u, nu, k, nk, dk, du))
+FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                      const fmi2Integer order[], const fmi2Real v[]), (c, vr, n, order, v))
+FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], fmi2Real v[]), (c, vr, n, order, v))
+FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior), (c, t, h, noPrior))
+FORWARD(fmi2CancelStep, (fmi2Component c), (c))
+FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))
+FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))
+FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))
+FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
+FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))

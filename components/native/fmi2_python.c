@@ -1,0 +1,531 @@
+/* FMI 2.0 co-simulation interface over a pythonfmu Fmi2Slave: this project's own FMI-to-Python
+ * layer, in place of pythonfmu 0.7's binary (docs/interop.md, "The FMUs' native layer").
+ *
+ * Why not pythonfmu's: its library finalizes the interpreter in a static destructor that reads a
+ * shared_ptr already destroyed at exit (an abort about one process in a hundred, in any host),
+ * reports every Python exception as fmi2Fatal and then releases the instance's references twice,
+ * releases a reference to the entry module's globals it never took at each instantiation, and
+ * leaks the class's MRO strings; in a host that is not Python it cannot load at all.
+ *
+ * This library:
+ *   - never initializes or finalizes Python behind a host's back: fmu_python_start starts the
+ *     interpreter only if the process has none (a C host; the loader, fmi2_loader.c, has loaded
+ *     libpython and read the recorded home and paths) and never finalizes it;
+ *   - takes the GIL in every call (PyGILState_Ensure), so any host thread may call;
+ *   - reports a Python exception as fmi2Error with its text in the log, an instance's refusal
+ *     (its fmi_status >= 3 after initialization or a step) as fmi2Error, a False doStep as
+ *     fmi2Discard;
+ *   - forwards the slave's log queue to the host's logger with every '%' doubled (the message is
+ *     passed as the format: hosts that format and hosts that do not show the same text).
+ * It references the Python C API without linking libpython: the symbols come from the host
+ * process (a Python host) or from the libpython the loader opened with RTLD_GLOBAL.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define EXPORT __attribute__((visibility("default")))
+
+typedef struct {
+    PyObject *slave;                   /* the Fmi2Slave instance */
+    PyObject *strings;                 /* keeps fmi2GetString's results alive until the next call */
+    fmi2CallbackFunctions cb;
+    char *name;
+} Instance;
+
+/* --- the interpreter ---------------------------------------------------------------------------- */
+
+static void prepend_paths(const char *paths)
+{
+    /* ':'-separated folders, ahead of the interpreter's own site-packages (after sys.path[0]). */
+    PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
+    if (!sys_path || !paths)
+        return;
+    char *copy = strdup(paths), *save = NULL;
+    Py_ssize_t at = PyList_Size(sys_path) > 0 ? 1 : 0;
+    for (char *p = strtok_r(copy, ":", &save); p; p = strtok_r(NULL, ":", &save)) {
+        if (!*p)
+            continue;
+        PyObject *s = PyUnicode_DecodeFSDefault(p);
+        if (s && PySequence_Contains(sys_path, s) == 0)
+            PyList_Insert(sys_path, at++, s);
+        Py_XDECREF(s);
+    }
+    PyErr_Clear();
+    free(copy);
+}
+
+/* 0 when an interpreter runs (already, or started here); else -1 with the reason in err. */
+EXPORT int fmu_python_start(const char *home, const char *paths, char *err, size_t n)
+{
+    if (Py_IsInitialized())
+        return 0;
+    PyConfig config;
+    PyConfig_InitPythonConfig(&config);
+    config.install_signal_handlers = 0;  /* the host's signals stay the host's */
+    config.parse_argv = 0;
+    config.buffered_stdio = 0;
+    PyStatus status = PyStatus_Ok();
+    if (home && *home)
+        status = PyConfig_SetBytesString(&config, &config.home, home);
+    if (!PyStatus_Exception(status))
+        status = Py_InitializeFromConfig(&config);
+    PyConfig_Clear(&config);
+    if (PyStatus_Exception(status)) {
+        snprintf(err, n, "Python did not start with home '%s': %s%s%s", home ? home : "",
+                 status.func ? status.func : "", status.func ? ": " : "",
+                 status.err_msg ? status.err_msg : "unknown error");
+        return -1;
+    }
+    prepend_paths(paths);
+    PyEval_SaveThread(); /* release the GIL: every FMI call takes it */
+    return 0;
+}
+
+/* --- messages ----------------------------------------------------------------------------------- */
+
+static void host_log(Instance *inst, fmi2Status status, const char *category, const char *text)
+{
+    if (!inst->cb.logger)
+        return;
+    size_t len = strlen(text);
+    char *escaped = malloc(2 * len + 1), *out = escaped;
+    if (!escaped)
+        return;
+    for (const char *in = text; *in; in++) {
+        if (*in == '%')
+            *out++ = '%';
+        *out++ = *in;
+    }
+    *out = '\0';
+    inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, category, escaped);
+    free(escaped);
+}
+
+static const char *status_category(long status)
+{
+    static const char *names[] = {"logStatusOK", "logStatusWarning", "logStatusDiscard",
+                                  "logStatusError", "logStatusFatal", "logStatusPending"};
+    return status >= 0 && status <= 5 ? names[status] : "logAll";
+}
+
+/* The slave's queued log messages to the host; the queue is emptied. */
+static void flush_log(Instance *inst)
+{
+    if (!inst->slave)
+        return;
+    PyObject *queue = PyObject_GetAttrString(inst->slave, "log_queue");
+    if (!queue || !PyList_Check(queue)) {
+        Py_XDECREF(queue);
+        PyErr_Clear();
+        return;
+    }
+    Py_ssize_t n = PyList_Size(queue);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *msg = PyList_GetItem(queue, i); /* borrowed */
+        PyObject *text = PyObject_GetAttrString(msg, "msg");
+        PyObject *status = PyObject_GetAttrString(msg, "status");
+        PyObject *category = PyObject_GetAttrString(msg, "category");
+        const char *t = text ? PyUnicode_AsUTF8(text) : NULL;
+        long s = status ? PyLong_AsLong(status) : 0;
+        const char *c = category && PyUnicode_Check(category) ? PyUnicode_AsUTF8(category) : NULL;
+        PyErr_Clear();
+        host_log(inst, s >= 0 && s <= 5 ? (fmi2Status)s : fmi2OK, c ? c : status_category(s), t ? t : "");
+        Py_XDECREF(text);
+        Py_XDECREF(status);
+        Py_XDECREF(category);
+    }
+    PyList_SetSlice(queue, 0, n, NULL);
+    Py_DECREF(queue);
+    PyErr_Clear();
+}
+
+/* The pending Python exception as a log message (type: value, and the last traceback line). */
+static void log_exception(Instance *inst, const char *what)
+{
+    PyObject *type, *value, *tb;
+    PyErr_Fetch(&type, &value, &tb);
+    PyErr_NormalizeException(&type, &value, &tb);
+    char text[4096];
+    const char *tname = type ? ((PyTypeObject *)type)->tp_name : "error";
+    PyObject *str = value ? PyObject_Str(value) : NULL;
+    const char *v = str ? PyUnicode_AsUTF8(str) : NULL;
+    long line = 0;
+    const char *file = "";
+    PyObject *fname = NULL;
+    if (tb) {
+        PyTracebackObject *last = (PyTracebackObject *)tb;
+        while (last->tb_next)
+            last = last->tb_next;
+        line = last->tb_lineno;
+        fname = PyObject_GetAttrString((PyObject *)last->tb_frame, "f_code");
+        if (fname) {
+            PyObject *f = PyObject_GetAttrString(fname, "co_filename");
+            Py_DECREF(fname);
+            fname = f;
+            file = f ? PyUnicode_AsUTF8(f) : "";
+        }
+    }
+    PyErr_Clear();
+    if (line)
+        snprintf(text, sizeof text, "%s: %s raised %s: %s (%s, line %ld)", inst->name, what, tname,
+                 v ? v : "", file ? file : "", line);
+    else
+        snprintf(text, sizeof text, "%s: %s raised %s: %s", inst->name, what, tname, v ? v : "");
+    host_log(inst, fmi2Error, "logStatusError", text);
+    Py_XDECREF(fname);
+    Py_XDECREF(str);
+    Py_XDECREF(type);
+    Py_XDECREF(value);
+    Py_XDECREF(tb);
+}
+
+/* fmi2Error when the instance refused (its fmi_status attribute is fmi2Error or worse). */
+static fmi2Status with_refusal(Instance *inst, fmi2Status s)
+{
+    PyObject *v = PyObject_GetAttrString(inst->slave, "fmi_status");
+    if (!v) {
+        PyErr_Clear();
+        return s;
+    }
+    long code = PyLong_AsLong(v);
+    Py_DECREF(v);
+    PyErr_Clear();
+    return code >= fmi2Error && s < fmi2Error ? fmi2Error : s;
+}
+
+#define BEGIN                                                   \
+    Instance *inst = (Instance *)c;                             \
+    if (!inst || !inst->slave)                                  \
+        return fmi2Error;                                       \
+    PyGILState_STATE gil = PyGILState_Ensure();                 \
+    fmi2Status status = fmi2OK;
+#define END                                                     \
+    flush_log(inst);                                            \
+    PyGILState_Release(gil);                                    \
+    return status;
+
+/* Call a method; fmi2Error (logged) if it raised. The result is dropped unless wanted. */
+static fmi2Status call(Instance *inst, const char *method, PyObject *args, PyObject **result)
+{
+    PyObject *f = PyObject_GetAttrString(inst->slave, method);
+    PyObject *r = f ? PyObject_CallObject(f, args) : NULL;
+    Py_XDECREF(f);
+    Py_XDECREF(args);
+    if (!r) {
+        log_exception(inst, method);
+        return fmi2Error;
+    }
+    if (result)
+        *result = r;
+    else
+        Py_DECREF(r);
+    return fmi2OK;
+}
+
+static PyObject *refs(const fmi2ValueReference vr[], size_t n)
+{
+    PyObject *list = PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; list && i < n; i++)
+        PyList_SET_ITEM(list, i, PyLong_FromUnsignedLong(vr[i]));
+    return list;
+}
+
+/* --- instances ---------------------------------------------------------------------------------- */
+
+static char *read_text(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return NULL;
+    char buffer[1024];
+    size_t n = fread(buffer, 1, sizeof buffer - 1, f);
+    fclose(f);
+    buffer[n] = '\0';
+    while (n && (buffer[n - 1] == '\n' || buffer[n - 1] == '\r' || buffer[n - 1] == ' '))
+        buffer[--n] = '\0';
+    return strdup(buffer);
+}
+
+/* Called by the loader with the resources folder as a plain path (already decoded from its URI). */
+EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resources, fmi2String class_name,
+                                            const fmi2CallbackFunctions *functions, fmi2Boolean visible)
+{
+    Instance *inst = calloc(1, sizeof *inst);
+    if (!inst)
+        return NULL;
+    inst->cb = *functions;
+    inst->name = strdup(name ? name : "");
+    PyGILState_STATE gil = PyGILState_Ensure();
+    char path[4096];
+    snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
+    char *module_name = read_text(path);
+    PyObject *module = NULL, *cls = NULL, *kwargs = NULL, *empty = NULL;
+    if (!module_name) {
+        snprintf(path, sizeof path, "%s: cannot read %s/slavemodule.txt: the FMU's resources are incomplete",
+                 inst->name, resources);
+        host_log(inst, fmi2Error, "logStatusError", path);
+        goto fail;
+    }
+    prepend_paths(resources);
+    {
+        /* resources first on sys.path: the FMU's own modules win over others of the same name */
+        PyObject *sys_path = PySys_GetObject("path");
+        PyObject *r = PyUnicode_DecodeFSDefault(resources);
+        if (sys_path && r && PySequence_Contains(sys_path, r) == 1) {
+            Py_ssize_t at = PySequence_Index(sys_path, r);
+            if (at > 0) {
+                PySequence_DelItem(sys_path, at);
+                PyList_Insert(sys_path, 0, r);
+            }
+        }
+        Py_XDECREF(r);
+        PyErr_Clear();
+    }
+    module = PyImport_ImportModule(module_name);
+    if (!module) {
+        log_exception(inst, "importing the FMU's model");
+        goto fail;
+    }
+    cls = PyObject_GetAttrString(module, class_name);
+    if (!cls) {
+        log_exception(inst, "finding the FMU's class");
+        goto fail;
+    }
+    kwargs = Py_BuildValue("{s:s,s:O&,s:O}", "instance_name", inst->name, "resources",
+                           PyUnicode_DecodeFSDefault, resources, "visible", visible ? Py_True : Py_False);
+    empty = PyTuple_New(0);
+    inst->slave = kwargs && empty ? PyObject_Call(cls, empty, kwargs) : NULL;
+    if (!inst->slave) {
+        log_exception(inst, "creating the instance");
+        goto fail;
+    }
+    flush_log(inst);
+    Py_DECREF(module);
+    Py_DECREF(cls);
+    Py_DECREF(kwargs);
+    Py_DECREF(empty);
+    free(module_name);
+    PyGILState_Release(gil);
+    return inst;
+fail:
+    Py_XDECREF(module);
+    Py_XDECREF(cls);
+    Py_XDECREF(kwargs);
+    Py_XDECREF(empty);
+    free(module_name);
+    PyErr_Clear();
+    PyGILState_Release(gil);
+    free(inst->name);
+    free(inst);
+    return NULL;
+}
+
+EXPORT void fmi2FreeInstance(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (!inst)
+        return;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    Py_XDECREF(inst->slave);
+    Py_XDECREF(inst->strings);
+    PyGILState_Release(gil);
+    free(inst->name);
+    free(inst);
+}
+
+EXPORT const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+EXPORT const char *fmi2GetVersion(void) { return fmi2Version; }
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
+{
+    (void)on; (void)n; (void)cat;
+    return c ? fmi2OK : fmi2Error;
+}
+
+EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
+                                      fmi2Boolean stopDef, fmi2Real t1)
+{
+    BEGIN
+    PyObject *tolerance = tolDef ? PyFloat_FromDouble(tol) : (Py_INCREF(Py_None), Py_None);
+    PyObject *stop = stopDef ? PyFloat_FromDouble(t1) : (Py_INCREF(Py_None), Py_None);
+    status = call(inst, "setup_experiment", Py_BuildValue("(dNN)", t0, stop, tolerance), NULL);
+    END
+}
+
+EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    BEGIN
+    status = call(inst, "enter_initialization_mode", NULL, NULL);
+    END
+}
+
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    BEGIN
+    status = with_refusal(inst, call(inst, "exit_initialization_mode", NULL, NULL));
+    END
+}
+
+EXPORT fmi2Status fmi2Terminate(fmi2Component c)
+{
+    BEGIN
+    status = call(inst, "terminate", NULL, NULL);
+    END
+}
+
+EXPORT fmi2Status fmi2Reset(fmi2Component c)
+{
+    BEGIN
+    host_log(inst, fmi2Error, "logStatusError", "fmi2Reset is not supported: free the instance and instantiate again");
+    status = fmi2Error;
+    END
+}
+
+EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior)
+{
+    (void)noPrior;
+    BEGIN
+    PyObject *r = NULL;
+    status = call(inst, "do_step", Py_BuildValue("(dd)", t, h), &r);
+    if (r) {
+        int ok = PyObject_IsTrue(r);
+        Py_DECREF(r);
+        if (ok == 0)
+            status = fmi2Discard;
+    }
+    status = with_refusal(inst, status);
+    END
+}
+
+/* --- values ------------------------------------------------------------------------------------- */
+
+#define GETTER(fmi, method, ctype, convert)                                                        \
+    EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype v[])    \
+    {                                                                                              \
+        BEGIN                                                                                      \
+        PyObject *r = NULL;                                                                        \
+        status = call(inst, method, Py_BuildValue("(N)", refs(vr, n)), &r);                       \
+        if (r) {                                                                                   \
+            PyObject *seq = PySequence_Fast(r, "values");                                          \
+            if (!seq || PySequence_Fast_GET_SIZE(seq) != (Py_ssize_t)n) {                          \
+                host_log(inst, fmi2Error, "logStatusError", method " returned the wrong number of values"); \
+                status = fmi2Error;                                                                \
+            } else {                                                                               \
+                for (size_t i = 0; i < n; i++) {                                                   \
+                    PyObject *item = PySequence_Fast_GET_ITEM(seq, i);                             \
+                    v[i] = convert;                                                                \
+                }                                                                                  \
+                if (PyErr_Occurred()) {                                                            \
+                    log_exception(inst, method);                                                   \
+                    status = fmi2Error;                                                            \
+                }                                                                                  \
+            }                                                                                      \
+            Py_XDECREF(seq);                                                                       \
+            Py_DECREF(r);                                                                          \
+        }                                                                                          \
+        END                                                                                        \
+    }
+
+GETTER(fmi2GetReal, "get_real", fmi2Real, PyFloat_AsDouble(item))
+GETTER(fmi2GetInteger, "get_integer", fmi2Integer, (fmi2Integer)PyLong_AsLong(item))
+GETTER(fmi2GetBoolean, "get_boolean", fmi2Boolean, PyObject_IsTrue(item) == 1 ? fmi2True : fmi2False)
+
+EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
+{
+    BEGIN
+    PyObject *r = NULL;
+    status = call(inst, "get_string", Py_BuildValue("(N)", refs(vr, n)), &r);
+    if (r) {
+        PyObject *seq = PySequence_Fast(r, "values");
+        Py_DECREF(r);
+        if (!seq || PySequence_Fast_GET_SIZE(seq) != (Py_ssize_t)n) {
+            host_log(inst, fmi2Error, "logStatusError", "get_string returned the wrong number of values");
+            Py_XDECREF(seq);
+            status = fmi2Error;
+        } else {
+            for (size_t i = 0; i < n; i++) {
+                v[i] = PyUnicode_AsUTF8(PySequence_Fast_GET_ITEM(seq, i));
+                if (!v[i]) {
+                    log_exception(inst, "get_string");
+                    status = fmi2Error;
+                    break;
+                }
+            }
+            Py_XSETREF(inst->strings, seq); /* the texts live until the next fmi2GetString */
+        }
+    }
+    END
+}
+
+#define SETTER(fmi, method, ctype, convert)                                                        \
+    EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype v[]) \
+    {                                                                                              \
+        BEGIN                                                                                      \
+        PyObject *values = PyList_New((Py_ssize_t)n);                                              \
+        for (size_t i = 0; values && i < n; i++)                                                   \
+            PyList_SET_ITEM(values, i, convert);                                                   \
+        if (PyErr_Occurred()) {                                                                    \
+            log_exception(inst, method);                                                           \
+            Py_XDECREF(values);                                                                    \
+            status = fmi2Error;                                                                    \
+        } else {                                                                                   \
+            status = call(inst, method, Py_BuildValue("(NN)", refs(vr, n), values), NULL);         \
+        }                                                                                          \
+        END                                                                                        \
+    }
+
+SETTER(fmi2SetReal, "set_real", fmi2Real, PyFloat_FromDouble(v[i]))
+SETTER(fmi2SetInteger, "set_integer", fmi2Integer, PyLong_FromLong(v[i]))
+SETTER(fmi2SetBoolean, "set_boolean", fmi2Boolean, PyBool_FromLong(v[i]))
+SETTER(fmi2SetString, "set_string", fmi2String, v[i] ? PyUnicode_FromString(v[i]) : PyUnicode_FromString(""))
+
+/* --- what these FMUs do not offer (canGetAndSetFMUstate="false", no derivatives) --------------- */
+
+static fmi2Status unsupported(fmi2Component c, const char *what)
+{
+    Instance *inst = (Instance *)c;
+    if (!inst)
+        return fmi2Error;
+    char text[256];
+    snprintf(text, sizeof text, "%s: %s is not supported by this FMU", inst->name, what);
+    PyGILState_STATE gil = PyGILState_Ensure();
+    host_log(inst, fmi2Error, "logStatusError", text);
+    PyGILState_Release(gil);
+    return fmi2Error;
+}
+
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; return unsupported(c, "fmi2GetFMUstate"); }
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)s; return unsupported(c, "fmi2SetFMUstate"); }
+EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)s; return unsupported(c, "fmi2FreeFMUstate"); }
+EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
+{ (void)s; (void)n; return unsupported(c, "fmi2SerializedFMUstateSize"); }
+EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
+{ (void)s; (void)b; (void)n; return unsupported(c, "fmi2SerializeFMUstate"); }
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
+{ (void)s; (void)b; (void)n; return unsupported(c, "fmi2DeSerializeFMUstate"); }
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                               const fmi2ValueReference k[], size_t nk, const fmi2Real dk[],
+                                               fmi2Real du[])
+{ (void)u; (void)nu; (void)k; (void)nk; (void)dk; (void)du; return unsupported(c, "fmi2GetDirectionalDerivative"); }
+EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                              const fmi2Integer order[], const fmi2Real v[])
+{ (void)vr; (void)n; (void)order; (void)v; return unsupported(c, "fmi2SetRealInputDerivatives"); }
+EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                               const fmi2Integer order[], fmi2Real v[])
+{ (void)vr; (void)n; (void)order; (void)v; return unsupported(c, "fmi2GetRealOutputDerivatives"); }
+EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
+{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
+{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
+{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
+{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
