@@ -11,8 +11,10 @@ hash is current. This module is also the orchestrator's FMU builder for these na
 from __future__ import annotations
 
 import argparse
+import fcntl
 import hashlib
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -63,13 +65,21 @@ def outdated(dest: Path, names=FMU_NAMES, src: Path | None = None) -> list[str]:
 def build(dest: Path = HERE / "fmus", names=FMU_NAMES, force: bool = False,
           src: Path | None = None, quiet: bool = False) -> list[Path]:
     """Build the named FMUs into ``dest``; return the paths of those (re)built."""
-    from pythonfmu import FmuBuilder
-
     src = src or components_dir()
     unknown = [n for n in names if n not in FMU_NAMES]
     if unknown:
         raise SystemExit(f"build_fmus: unknown FMU {unknown}; valid names: {', '.join(FMU_NAMES)}")
     dest.mkdir(parents=True, exist_ok=True)
+    # One build at a time per folder (several runs may start at once): the others wait, then
+    # find the FMUs current.
+    with open(dest / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _build(dest, names, force, src, quiet)
+
+
+def _build(dest: Path, names, force: bool, src: Path, quiet: bool) -> list[Path]:
+    from pythonfmu import FmuBuilder
+
     todo = list(names) if force else outdated(dest, names, src)
     digest = source_digest(src)
     pkg = package_name(digest)
@@ -86,9 +96,12 @@ def build(dest: Path = HERE / "fmus", names=FMU_NAMES, force: bool = False,
             script = tmp / f"{entry_module_name(name, digest)}.py"
             script.write_text(ENTRY_POINT.format(name=name, pkg=pkg))
             target = dest / f"{name}.fmu"
-            FmuBuilder.build_FMU(script, dest=target, project_files=[pkg_dir])
+            staged = tmp / "out" / f"{name}.fmu"
+            FmuBuilder.build_FMU(script, dest=staged, project_files=[pkg_dir])
             if native is not None:
-                install_native_layer(target, name, *native)
+                install_native_layer(staged, name, *native)
+            shutil.move(str(staged), str(target.with_suffix(".fmu.tmp")))
+            os.replace(target.with_suffix(".fmu.tmp"), target)  # readers never see half an FMU
             built.append(target)
             stamp = _read_stamp(dest)
             stamp[name] = digest
@@ -109,12 +122,50 @@ def names() -> tuple[str, ...]:
     return FMU_NAMES
 
 
+def check_runtime(fmu: Path) -> list[str]:
+    """What this machine lacks to run ``fmu`` in a host that is not Python (empty: nothing)."""
+    import os
+    import zipfile
+    from components.pythonfmu_workarounds import RUNTIME_FILE
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            text = z.read(f"resources/{RUNTIME_FILE}").decode()
+    except (OSError, KeyError, zipfile.BadZipFile) as err:
+        return [f"{fmu}: no resources/{RUNTIME_FILE} ({err}): built without the native layer?"]
+    record: dict[str, list[str]] = {}
+    for line in text.splitlines():
+        if line and not line.startswith("#") and "=" in line:
+            key, value = line.split("=", 1)
+            record.setdefault(key, []).append(value)
+    library = os.environ.get("FMU_PYTHON_LIBRARY") or record.get("library", [""])[0]
+    home = os.environ.get("FMU_PYTHON_HOME") or record.get("home", [""])[0]
+    paths = [p for p in os.environ.get("FMU_PYTHON_PATH", "").split(":") if p] + record.get("path", [])
+    version = record.get("version", ["?"])[0]
+    missing = []
+    if not library or not Path(library).is_file():
+        missing.append(f"libpython {version}: {library or '(none recorded)'} does not exist; set FMU_PYTHON_LIBRARY")
+    if not (Path(home) / "lib" / f"python{version}" / "encodings").is_dir():
+        missing.append(f"Python {version}'s standard library under {home}/lib/python{version}; set FMU_PYTHON_HOME")
+    for pkg in record.get("packages", [""])[0].split():
+        if not any((Path(p) / pkg).is_dir() for p in paths):
+            missing.append(f"the package {pkg} in {':'.join(paths) or '(no path)'}; set FMU_PYTHON_PATH")
+    return missing
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--check-runtime", nargs="+", type=Path, metavar="FMU",
+                        help="say whether this machine has what these FMUs need in a host that is not Python")
     parser.add_argument("names", nargs="*", default=list(FMU_NAMES), help="FMUs to build (default: all)")
     parser.add_argument("--dest", type=Path, default=HERE / "fmus", help="output folder (default: fmus/)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = parser.parse_args(argv)
+    if args.check_runtime:
+        problems = {fmu: check_runtime(fmu) for fmu in args.check_runtime}
+        for fmu, missing in problems.items():
+            print(f"{fmu}: " + ("ready for any FMI host on this machine" if not missing else
+                                "this machine lacks " + "; ".join(missing)))
+        return 1 if any(problems.values()) else 0
     built = build(args.dest, tuple(args.names), force=args.force)
     if not built:
         print(f"FMUs in {args.dest} are up to date", file=sys.stderr)

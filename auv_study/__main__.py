@@ -87,5 +87,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from orchestrator.lifecycle import leave
-    leave(main())
+    sys.exit(main())

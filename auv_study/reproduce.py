@@ -44,7 +44,7 @@ def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(logs), desc="reproduce", unit="run", file=sys.stderr)
-    # fork: the workers end with os._exit, past pythonfmu's interpreter teardown (docs/interop.md)
+    # fork: the workers start at once, with the FMUs already built by this process
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
         futures = [pool.submit(_run, str(ssp_dir / f"{n}.json"), str(logs[n])) for n in logs]
         for future in as_completed(futures):

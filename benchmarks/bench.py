@@ -239,8 +239,6 @@ def one(args) -> None:
     r["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(r))
     sys.stdout.flush()
-    from orchestrator.lifecycle import leave
-    leave(0)  # the numbers are out (orchestrator/lifecycle.py says why not the normal exit)
 
 
 def child(variant: str, stop: float, ssp: Path) -> dict:

@@ -172,8 +172,6 @@ def main() -> int:
         args.json.write_text(json.dumps({"one_s": one["wall_s"], "two_s": two["wall_s"], "cli_pool_s": sub["wall_s"],
                                          "ratios": ratios, "loop_ms": loop * 1e3, "rest_ms": per_case_in_worker * 1e3,
                                          "memory": marks}, indent=1))
-    from orchestrator.lifecycle import leave
-    leave(0)
     return 0
 
 

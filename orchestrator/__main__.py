@@ -1,4 +1,5 @@
-from .cli import main
-from .lifecycle import leave
+import sys
 
-leave(main())
+from .cli import main
+
+sys.exit(main())

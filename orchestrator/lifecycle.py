@@ -1,10 +1,10 @@
-"""How a process that ran FMUs in-process ends.
+"""How a child process that ran libcosim ends (export/interop.py).
 
-FMUs that run Python in the host process (pythonfmu 0.7) tear the interpreter down in a C++
-static destructor at exit; that destructor reads memory already freed (pythonfmu issues #228,
-#229) and aborts about one process in a hundred ("corrupted double-linked list", exit 134) after
-all work is done and every file is closed. Our command-line entry points therefore end with
-``leave``: flush, remove this process's unpacked FMUs, and exit without the teardown.
+The FMUs of this project no longer need it: their native layer runs nothing at exit
+(components/pythonfmu_workarounds.py; scripts/host_soak.py counts the exits). libcosim's own
+destructors, though, crashed at the end of a process that had run many executions (about 1 run
+in 12, docs/interop.md), after everything was written: its child processes leave with ``leave``,
+which flushes, removes the unpacked FMUs and exits without the interpreter's teardown.
 """
 from __future__ import annotations
 

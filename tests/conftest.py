@@ -26,18 +26,3 @@ def fmu():
     yield make
     for instance in made:
         instance.close()
-
-
-_exit_status = 0
-
-
-def pytest_sessionfinish(session, exitstatus):
-    global _exit_status
-    _exit_status = int(exitstatus)
-
-
-def pytest_unconfigure(config):
-    """After the report: leave as `python -m orchestrator` does (orchestrator/lifecycle.py says
-    why: this process has loaded pythonfmu FMUs)."""
-    from orchestrator.lifecycle import leave
-    leave(_exit_status)

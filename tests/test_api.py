@@ -168,8 +168,6 @@ for i in range(1000):
     if i == 99:
         after_100 = rss()
 print(rss() - after_100)
-from orchestrator.lifecycle import leave
-leave(0)
 """)
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert r.returncode == 0, r.stderr

@@ -161,7 +161,9 @@ static void log_exception(Instance *inst, const char *what)
         PyTracebackObject *last = (PyTracebackObject *)tb;
         while (last->tb_next)
             last = last->tb_next;
-        line = last->tb_lineno;
+        PyObject *lineno = PyObject_GetAttrString((PyObject *)last, "tb_lineno"); /* computed lazily */
+        line = lineno ? PyLong_AsLong(lineno) : 0;
+        Py_XDECREF(lineno);
         fname = PyObject_GetAttrString((PyObject *)last->tb_frame, "f_code");
         if (fname) {
             PyObject *f = PyObject_GetAttrString(fname, "co_filename");

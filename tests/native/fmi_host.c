@@ -114,12 +114,14 @@ int main(int argc, char **argv)
             continue;
         }
         if (init > fmi2Warning) failures++;
-        double values[256];
+        double values[256], t = 0.0;
         for (int k = 0; k < steps && !failures; k++) {
-            if (fmi2DoStep(c, k * h, h, fmi2True) > fmi2Warning) failures++;
+            /* t accumulates, as the tests' Python driver does, so that both pass the same times */
+            if (fmi2DoStep(c, t, h, fmi2True) > fmi2Warning) failures++;
+            t += h;
             if (nouts && fmi2GetReal(c, outs, nouts, values) > fmi2Warning) failures++;
             if (r == 0) {
-                printf("%.17g", (k + 1) * h);
+                printf("%.17g", t);
                 for (size_t j = 0; j < nouts; j++)
                     printf(",%.17g", values[j]);
                 printf("\n");

@@ -1,0 +1,125 @@
+"""The FMUs in a host that is not Python: tests/native/fmi_host.c, compiled here, run under
+``env -i`` (no LD_PRELOAD, PYTHONHOME or PYTHONPATH), from folders whose names hold the characters
+a file system allows and URIs must encode; its outputs against the same FMU driven by fmpy."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+
+import build_fmus
+from fmu_harness import FMU_DIR, ROOT, FmuUnderTest, fmu_path
+
+HOST_SOURCE = ROOT / "tests" / "native" / "fmi_host.c"
+STEPS, H = 1000, 0.01
+# Per FMU: inputs held constant (as start values) and a parameter its FMU refuses at initialization.
+CASES = {
+    "Plant": ({"delta_cmd": 0.1, "u_bow_cmd": 0.5, "U_cmd": 0.6}, ("T_U", -1.0)),
+    "SMC": ({"psi_d": 0.5, "U": 0.4}, ("lambda", -1.0)),
+    "PID": ({"psi_d": 0.5, "U": 0.4}, ("Kp", -1.0)),
+    "Allocator": ({"tau_c": 3.0, "U": 0.5}, ("W", 0.0)),
+    "RudderAllocator": ({"tau_c": 1.0, "U": 0.8}, ("U_min", 0.0)),
+    "Reference": ({"heading_table_deg": "0 30; 4 -60", "use_reference_model": True}, ("wn", 0.0)),
+}
+AWKWARD = "a=b c%41#d'e\"f é"  # '=', a space, '%', '#', quotes, non-ASCII
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler on this machine: the C host cannot be built")
+    import fmpy
+    out = tmp_path_factory.mktemp("host") / "fmi_host"
+    subprocess.run([compiler, "-O1", "-g", "-Wall", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(HOST_SOURCE),
+                    "-o", str(out), "-ldl"], check=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def unpacked(tmp_path_factory):
+    base = tmp_path_factory.mktemp("fmus") / AWKWARD
+    return {name: Path(extract(str(fmu_path(name)), str(base / name))) for name in CASES}
+
+
+def host_args(name, folder, values, outputs, extra=()):
+    md = read_model_description(str(fmu_path(name)))
+    vars_ = {v.name: v for v in md.modelVariables}
+    args = [str(folder), md.coSimulation.modelIdentifier, md.guid, str(STEPS), str(H)]
+    for key, value in values.items():
+        v = vars_[key]
+        kind = {"Real": "r", "Integer": "i", "Boolean": "b", "String": "s"}[v.type]
+        text = str(int(value)) if kind == "b" else str(value)
+        args += ["--set", f"{v.valueReference}:{kind}:{text}"]
+    args += ["--out", ",".join(str(vars_[o].valueReference) for o in outputs)]
+    return args + list(extra)
+
+
+def real_outputs(name):
+    md = read_model_description(str(fmu_path(name)))
+    return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
+@pytest.mark.parametrize("name", list(CASES))
+def test_each_fmu_runs_in_a_c_host_with_no_environment_and_matches_fmpy(host, unpacked, name):
+    inputs, _ = CASES[name]
+    outputs = real_outputs(name)
+    r = subprocess.run([str(host), *host_args(name, unpacked[name], inputs, outputs)], env={},
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = np.array([[float(x) for x in line.split(",")] for line in r.stdout.splitlines()])
+    assert rows.shape == (STEPS, 1 + len(outputs))
+    fmu = FmuUnderTest(fmu_path(name), **inputs).initialize()
+    expected = np.array([[row[o] for o in outputs] for row in fmu.run(STEPS * H, H, tuple(outputs))])
+    fmu.close()
+    assert np.array_equal(rows[:, 1:], expected), np.max(np.abs(rows[:, 1:] - expected))
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_refused_instantiations_and_re_instantiation_in_one_process(host, unpacked, name):
+    inputs, (parameter, bad) = CASES[name]
+    refused = subprocess.run([str(host), *host_args(name, unpacked[name], {**inputs, parameter: bad}, [],
+                                                    ["--refused", "--repeat", "10"])],
+                             env={}, capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 0, refused.stderr
+    assert refused.stderr.count(f"'{parameter}'") == 10  # each refusal names the parameter
+    again = subprocess.run([str(host), *host_args(name, unpacked[name], inputs, real_outputs(name)[:1],
+                                                  ["--repeat", "5"])],
+                           env={}, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+
+
+def test_a_missing_python_runtime_is_a_null_instance_with_what_the_machine_needs(host, unpacked):
+    env = {"FMU_PYTHON_LIBRARY": "/nonexistent/libpython3.11.so"}
+    r = subprocess.run([str(host), *host_args("Plant", unpacked["Plant"], {}, ["psi"])], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "fmi2Instantiate returned NULL" in r.stderr
+    assert "cannot load libpython" in r.stderr and "FMU_PYTHON_LIBRARY" in r.stderr and "numpy piqp" in r.stderr
+    env = {"FMU_PYTHON_HOME": str(Path(sys.prefix))}  # a venv: no standard library there
+    r = subprocess.run([str(host), *host_args("Plant", unpacked["Plant"], {}, ["psi"])], env=env,
+                       capture_output=True, text=True, timeout=60)
+    if sys.prefix != sys.base_prefix:
+        assert r.returncode == 1 and "Python did not start" in r.stderr and "FMU_PYTHON_HOME" in r.stderr
+    assert r.returncode in (0, 1) and "Fatal Python error" not in r.stderr
+
+
+def test_refusing_and_succeeding_runs_of_the_orchestrator_from_an_awkward_temporary_folder(tmp_path):
+    tmp = tmp_path / AWKWARD
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    ok = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(ROOT / "ssp" / "scenario1.json"), "-q",
+                         "--stop-time", "2", "-o", str(tmp / "ok.mcap")], env=env, capture_output=True, text=True,
+                        cwd=ROOT, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    refused = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(ROOT / "ssp" / "scenario1.json"), "-q",
+                              "--set", "controller.switching=cubic", "-o", str(tmp / "bad.mcap")], env=env,
+                             capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert refused.returncode == 1, refused.stderr
+    assert "'switching' = 'cubic'" in refused.stderr
