@@ -74,7 +74,7 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     watchers: list[Observer] = []
     if output is not None:
         from .records.mcap_logger import McapLogger
-        watchers.append(McapLogger(Path(output), system.flush_interval, system.signals))
+        watchers.append(McapLogger(output_path(system, output), system.flush_interval, system.signals))
     if record:
         watchers.append(Recorder(None if record == ALL else list(record)))
     if progress:
@@ -94,6 +94,19 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
 
 
 TIMEOUT = "timeout"  # how a result's reason starts when the run hit its time limit
+
+
+def output_path(system: System, output) -> Path:
+    """``output`` if the log may go there (records/output.py), else ``InvalidSystem`` saying why."""
+    from .errors import Problems
+    from .records.output import OutputRefused, check_output
+    inputs = [system.path] + [c.fmu for c in system.components]
+    try:
+        return check_output(Path(output), inputs)
+    except OutputRefused as err:
+        problems = Problems(system.path)
+        problems.error("output", str(err))
+        problems.raise_if_any()
 
 
 def _run(execution: Execution, handle_signals: bool | None) -> Result:

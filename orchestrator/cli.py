@@ -38,7 +38,8 @@ def _system(args, build: bool):
     problems.raise_if_any()
     system = system.with_parameters(parameters).with_experiment(
         stop=getattr(args, "stop_time", None), step=getattr(args, "step", None),
-        algorithm=getattr(args, "algorithm", None), output=getattr(args, "output", None))
+        algorithm=getattr(args, "algorithm", None), output=getattr(args, "output", None),
+        max_steps=getattr(args, "max_steps", None))
     return check(system, build=build)
 
 
@@ -65,7 +66,16 @@ def cmd_run(args) -> int:
         for line in system.warnings:
             print(f"warning: {line}", file=sys.stderr)
     out = system.output_path()
-    result = simulate(system, record=None, output=out, progress=not args.quiet, handle_signals=True)
+    try:
+        from .api import output_path
+        from .records.output import is_mcap
+        output_path(system, out)
+        if is_mcap(out) and not args.quiet:
+            print(f"replacing the log {out}", file=sys.stderr)
+        result = simulate(system, record=None, output=out, progress=not args.quiet, handle_signals=True)
+    except InvalidSystem as err:
+        _print_problems(err.problems)
+        return EXIT_INVALID
     summary = (f"{system.name}: {result.steps} steps, {result.simulated:.2f} s simulated in "
                f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time), "
                f"{result.messages} messages -> {out}")
@@ -238,6 +248,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
                      help="set a parameter, e.g. --set controller.lambda=2 (repeatable)")
     run.add_argument("--no-build", action="store_true", help="do not build missing or outdated FMUs")
+    run.add_argument("--max-steps", type=int, help="raise the step budget (default 10,000,000 steps)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no warnings")
     run.set_defaults(func=cmd_run)
 
@@ -294,5 +305,11 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except BrokenPipeError:  # `... | head`: the reader left; so do we, quietly
+        import os
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 

@@ -80,8 +80,9 @@ def start_long_run(tmp_path, name):
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 120
     # Wait until the run has flushed a few chunks (one per second of wall time).
+    partial = out.with_name(f"{out.name}.{proc.pid}.partial")  # the log while it is written
     while time.monotonic() < deadline:
-        if out.exists() and out.stat().st_size > 150_000:
+        if partial.exists() and partial.stat().st_size > 150_000:
             break
         if proc.poll() is not None:
             pytest.fail(f"run ended early: {proc.communicate()}")
@@ -110,6 +111,8 @@ def test_a_power_cut_leaves_a_file_that_recover_rebuilds_from_its_complete_chunk
     time.sleep(1.5)
     os.killpg(proc.pid, signal.SIGKILL)  # the master and the writer at once, as a power cut would
     proc.communicate(timeout=60)
+    assert not out.exists()  # the log is moved into place only when finished
+    out = out.with_name(f"{out.name}.{proc.pid}.partial")
     with pytest.raises(Exception):
         info(out)  # no footer: not readable as a finished file
     fixed = tmp_path / "fixed.mcap"
@@ -126,6 +129,7 @@ def test_a_killed_master_still_gets_its_log_finished_by_the_writer(tmp_path):
     proc, out = start_long_run(tmp_path, "master_killed")
     os.kill(proc.pid, signal.SIGKILL)  # the master only: the writer sees its input end
     proc.communicate(timeout=60)
+    out = out.with_name(f"{out.name}.{proc.pid}.partial")  # finished, left under its private name
     deadline = time.monotonic() + 60
     while True:
         try:

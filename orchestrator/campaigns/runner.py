@@ -216,7 +216,11 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
               "keep_logs": campaign.keep_logs, "log_dir": str((out_dir / LOGS).resolve()),
               "timeout_s": campaign.timeout_s}
     cluster = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": campaign.retries}):
+    # allowed-failures: how many worker deaths a case may cause. worker-saturation 1.0: a worker
+    # holds only the case it runs, so that a death counts against that case alone (Dask counts it
+    # against every case queued on the dead worker).
+    with dask.config.set({"distributed.scheduler.allowed-failures": campaign.retries,
+                          "distributed.scheduler.worker-saturation": 1.0}):
         if scheduler:
             client = Client(scheduler)
         else:

@@ -30,6 +30,7 @@ from ..errors import RunFailed
 from ..master.observers import Observable, Observer
 from ..status import Status
 from .logwriter import frame
+from .output import LogTarget
 
 # FMI status -> Foxglove Log level (1 debug, 2 info, 3 warning, 4 error, 5 fatal)
 LOG_LEVELS = {Status.OK: 2, Status.WARNING: 3, Status.DISCARD: 3, Status.ERROR: 4, Status.FATAL: 5,
@@ -67,7 +68,7 @@ class McapLogger(Observer):
 
     def __init__(self, path: Path, flush_interval: float = 1.0, signals: list[str] | None = None):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.target = LogTarget(self.path)  # refuses a second run to the same path
         self.flush_interval = flush_interval
         self.signals_ = signals
         self._errors = tempfile.TemporaryFile()
@@ -131,7 +132,8 @@ class McapLogger(Observer):
                              "selected": selected,
                              "metadata": {"fmu": str(view.fmu_path), "guid": view.model_description.guid}})
             self._arrays += list(view.arrays)
-        self._send_json(b"S", {"path": str(self.path), "flush_interval": self.flush_interval, "channels": channels})
+        self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
+                               "channels": channels})
         self.started_ = True
         self._metadata("run", {
             "system": str(system.path), "system_sha256": system.sha256, "name": system.name,
@@ -199,6 +201,13 @@ class McapLogger(Observer):
         try:
             if self.started_:
                 self._send_values()
+            else:  # the run failed before it started (e.g. at instantiation): a log of its messages
+                self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
+                                       "channels": []})
+                self.started_ = True
+                for payload in self._pending_logs:
+                    self._send(b"L", payload)
+                self._pending_logs.clear()
             self.pipe.close()
         except (BrokenPipeError, RunFailed, ValueError):
             pass
@@ -206,7 +215,14 @@ class McapLogger(Observer):
         self.process.stdout.close()
         self.process.wait(timeout=600)
         if self.process.returncode != 0:
-            raise RunFailed(f"the log writer failed: {self._writer_error()}")
+            self.target.release()
+            kept = (f"; what was written is in {self.target.partial} (python -m orchestrator recover "
+                    f"{self.target.partial} -o FIXED.mcap)" if self.target.partial.exists() else "")
+            raise RunFailed(f"the log writer failed: {self._writer_error()}{kept}")
+        try:
+            self.target.commit()
+        except OSError as err:
+            raise RunFailed(f"cannot move the finished log {self.target.partial} to {self.path}: {err}") from None
         self.writer_report = json.loads(out.decode().strip().splitlines()[-1]) if out.strip() else {}
         written = self.writer_report.get("messages", 0)
         if self.started_ and written != self.messages:

@@ -13,6 +13,15 @@ from pathlib import Path
 from typing import Any, Mapping
 
 
+def safe_file_name(name: str) -> str:
+    """A system name reduced to a file name: letters, digits, '-', '_', '.', no leading dot,
+    at most 100 characters ("../../x" -> "x", "/etc/passwd" -> "etc_passwd")."""
+    import re
+    cleaned = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._-")
+    cleaned = re.sub(r"\.{2,}", ".", cleaned)[:100]
+    return cleaned or "run"
+
+
 @dataclass
 class Component:
     name: str
@@ -66,6 +75,7 @@ class System:
     signals: list[str] | None = None
     flush_interval: float = 1.0
     source_text: str = ""
+    max_steps: int = 10_000_000     # the step budget (validate.MAX_STEPS); more must be asked for
     # What the caller changed from the file ({"set": {...}, "stop": ..., ...}), for the log.
     overrides: dict = field(default_factory=dict)
     # The FMUs' model descriptions by component, attached by ``check``; None until then.
@@ -85,7 +95,8 @@ class System:
         return int(round((self.stop - self.start) / self.step))
 
     def output_path(self) -> Path:
-        return self.mcap or Path("runs") / f"{self.name}.mcap"
+        """The log's path: the file's or the caller's, else runs/<the name as a safe file name>."""
+        return self.mcap or Path("runs") / f"{safe_file_name(self.name)}.mcap"
 
     # --- new systems from this one ----------------------------------------------------------
     def with_parameters(self, values: Mapping[str, Any]) -> "System":
@@ -121,10 +132,11 @@ class System:
 
     def with_experiment(self, *, stop: float | None = None, step: float | None = None,
                         algorithm: str | None = None, start: float | None = None,
-                        output: Path | str | None = None) -> "System":
-        """A new system with another experiment, master algorithm or log path."""
+                        output: Path | str | None = None, max_steps: int | None = None) -> "System":
+        """A new system with another experiment, master algorithm, log path or step budget."""
         changes, noted = {}, {}
-        for key, value in (("start", start), ("stop", stop), ("step", step), ("algorithm", algorithm)):
+        for key, value in (("start", start), ("stop", stop), ("step", step), ("algorithm", algorithm),
+                           ("max_steps", max_steps)):
             if value is not None:
                 changes[key] = value
                 noted[key] = value

@@ -22,6 +22,9 @@ _PYTHON_TYPES = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "S
                  "Enumeration": (int,)}
 
 
+RESERVED_NAMES = ("log",)
+
+
 def read_descriptions(system: System, problems: Problems) -> dict:
     descriptions = {}
     seen = set()
@@ -29,6 +32,9 @@ def read_descriptions(system: System, problems: Problems) -> dict:
         where = f"$.components[{i}]"
         if comp.name in seen:
             problems.error(f"{where}.name", f"component name '{comp.name}' is used twice")
+        if comp.name in RESERVED_NAMES:
+            problems.error(f"{where}.name", f"'{comp.name}' is reserved (the log's /{comp.name} channel); "
+                                            f"name the component otherwise")
         seen.add(comp.name)
         if not comp.fmu.is_file():
             problems.error(f"{where}.fmu", f"FMU not found: {comp.fmu}; {build_hint(comp.fmu)}")
@@ -146,24 +152,61 @@ def check(system: System) -> tuple[System, Problems]:
                 problems.error(f"$.output.signals[{k}]", f"unknown component '{comp}'{nearest(comp, names)}")
             elif var != "*" and comp in var_tables and var not in var_tables[comp]:
                 problems.error(f"$.output.signals[{k}]", f"{comp} has no variable '{var}'{nearest(var, var_tables[comp])}")
+            elif var != "*" and comp in var_tables:
+                v = var_tables[comp][var]
+                if v.causality not in ("input", "output", "local") or v.type not in ("Real", "Integer", "Boolean"):
+                    problems.error(f"$.output.signals[{k}]", f"'{sig}' is a {v.causality} {v.type}: the log records "
+                                                             f"inputs, outputs and locals of type Real, Integer or "
+                                                             f"Boolean at every step (parameters go into its metadata)")
     problems.raise_if_any()
     return replace(system, descriptions=mds, checked=True, warnings=tuple(problems.warnings)), problems
 
 
+MAX_STEPS = 10_000_000       # a run of more steps must say so (System.max_steps, --max-steps)
+LATEST_TIME = 9.0e9          # s: the log stamps times in int64 nanoseconds (2^63 ns = 9.2e9 s)
+
+
 def _check_experiment(system: System, problems: Problems) -> None:
+    for key in ("start", "stop", "step"):
+        value = getattr(system, key)
+        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            problems.error(f"$.experiment.{key}", f"{value!r}: valid is a finite number")
+            return
+    if not 0.0 <= system.start < LATEST_TIME:
+        problems.error("$.experiment.start", f"{system.start!r}: valid is 0 <= start < {LATEST_TIME:g} s "
+                                             f"(the log stamps time in nanoseconds from 0)")
+        return
+    if system.stop >= LATEST_TIME:
+        problems.error("$.experiment.stop", f"{system.stop!r}: valid is < {LATEST_TIME:g} s "
+                                            f"(the log stamps time in nanoseconds)")
+        return
     span = system.stop - system.start
     if span <= 0:
         problems.error("$.experiment", f"stop ({system.stop:g}) must be after start ({system.start:g})")
         return
-    if system.step <= 0 or not math.isfinite(system.step):
+    if system.step <= 0:
         problems.error("$.experiment.step", f"step {system.step!r} must be a finite number > 0")
         return
     n = span / system.step
+    if round(n) < 1:
+        problems.error("$.experiment.step", f"step {system.step:g} s is longer than the run "
+                                            f"({system.start:g}..{system.stop:g} s): zero steps")
+        return
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         lower = span / math.ceil(n)
         problems.error("$.experiment.step", f"step {system.step:g} s does not divide the interval "
                                             f"{system.start:g}..{system.stop:g} s ({n:.4f} steps); "
                                             f"valid are steps like {lower:g} s ({math.ceil(n)} steps)")
+        return
+    if round(n) > system.max_steps:
+        problems.error("$.experiment", f"{round(n):,} steps: more than the step budget of {system.max_steps:,}; "
+                                       f"raise it with --max-steps (or max_steps in the API) if you mean it")
+    if not (math.isfinite(system.flush_interval) and system.flush_interval > 0):
+        problems.error("$.output.flush_interval", f"{system.flush_interval!r}: valid is a finite number > 0 (s)")
+    for ev in system.events:
+        if not (math.isfinite(ev.at) and system.start <= ev.at < system.stop):
+            problems.error(f"$.events[{ev.index}].at", f"{ev.at!r}: valid is a time in "
+                                                       f"[{system.start:g}, {system.stop:g}) s, when the run can act on it")
 
 
 def _check_value(problems, where, comp, table, name, value) -> None:
@@ -177,6 +220,16 @@ def _check_value(problems, where, comp, table, name, value) -> None:
         return
     if var.variability == "constant":
         problems.error(where, f"'{comp}.{name}' is a constant")
+        return
+    if isinstance(value, str) and "\x00" in value:
+        problems.error(where, f"'{comp}.{name}' holds a NUL character, which FMI strings cannot carry")
+        return
+    if isinstance(value, int) and not isinstance(value, bool) and var.type in ("Integer", "Enumeration") \
+            and not -2**31 <= value < 2**31:
+        problems.error(where, f"'{comp}.{name}' = {value}: valid is a 32-bit integer (FMI 2.0 fmi2Integer)")
+        return
+    if isinstance(value, int) and not isinstance(value, bool) and var.type == "Real" and abs(value) > 1e308:
+        problems.error(where, f"'{comp}.{name}' = {str(value)[:20]}...: valid is a finite number")
         return
     ok = _PYTHON_TYPES[var.type]
     if isinstance(value, bool) and var.type != "Boolean" or not isinstance(value, ok):
