@@ -74,7 +74,15 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     watchers: list[Observer] = []
     if output is not None:
         from .records.mcap_logger import McapLogger
-        watchers.append(McapLogger(output_path(system, output), system.flush_interval, system.signals))
+        from .records.output import OutputRefused
+        path = output_path(system, output)
+        try:
+            watchers.append(McapLogger(path, system.flush_interval, system.signals))
+        except OutputRefused as err:  # another run holds the log
+            from .errors import Problems
+            problems = Problems(system.path)
+            problems.error("output", str(err))
+            problems.raise_if_any()
     if record:
         watchers.append(Recorder(None if record == ALL else list(record)))
     if progress:

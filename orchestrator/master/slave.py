@@ -15,7 +15,7 @@ import atexit
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmpy import calloc, extract, free
+from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
@@ -23,6 +23,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
 
 from ..errors import RunFailed
 from ..status import Status, failed
+from ..systems.archives import unpack
 
 RECORDABLE_CAUSALITIES = ("input", "output", "local")  # parameters are read once, after initialization
 VALUE_TYPES = ("Real", "Integer", "Boolean")
@@ -211,7 +212,7 @@ def unpacked(fmu: Path) -> str:
     if folder is None:
         if not _workdir:
             _workdir.append(tempfile.mkdtemp(prefix="orchestrator_fmus_"))
-        folder = extract(str(fmu), unzipdir=str(Path(_workdir[0]) / f"{len(_unpacked)}_{fmu.stem}"))
+        folder = str(unpack(fmu, Path(_workdir[0]) / f"{len(_unpacked)}_{fmu.stem}"))
         _unpacked[key] = folder
     return folder
 

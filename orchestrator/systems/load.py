@@ -36,7 +36,12 @@ def load(path: str | Path) -> System:
     """Read and schema-check a system file; raise ``InvalidSystem`` listing every error found."""
     path = Path(path)
     problems = Problems(path)
-    if not path.is_file():
+    try:
+        exists = path.is_file()
+    except (OSError, ValueError) as err:  # a NUL byte, a name too long
+        problems.error("$", f"cannot read the file: {err}")
+        problems.raise_if_any()
+    if not exists:
         problems.error("$", "cannot read the file: no such file")
         problems.raise_if_any()
     if path.suffix.lower() in (".ssp", ".ssd"):
@@ -51,6 +56,9 @@ def load(path: str | Path) -> System:
         doc = json.loads(text)
     except json.JSONDecodeError as err:
         problems.error(f"line {err.lineno} column {err.colno}", f"invalid JSON: {err.msg}")
+        problems.raise_if_any()
+    except RecursionError:
+        problems.error("$", "JSON nested too deep to read (a system file is a few levels deep)")
         problems.raise_if_any()
     validator = jsonschema.Draft202012Validator(schema())
     for err in sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path)):

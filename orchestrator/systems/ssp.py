@@ -19,6 +19,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..errors import Problems
+from .archives import ArchiveRefused, unpack
 from .model import Component, Connection, Endpoint, System
 
 NS = {
@@ -130,20 +131,27 @@ def export_ssp(system: System, mds: dict, out: Path) -> Path:
 
 
 _EXTRACTED: list[tempfile.TemporaryDirectory] = []
+MAX_SSD_BYTES = 64 * 2**20
 
 
 def _extract(archive: Path) -> Path:
     tmp = tempfile.TemporaryDirectory(prefix="orchestrator_ssp_")
     _EXTRACTED.append(tmp)
-    with zipfile.ZipFile(archive) as z:
-        z.extractall(tmp.name)
-    return Path(tmp.name)
+    return unpack(archive, Path(tmp.name))
 
 
 @atexit.register
 def _cleanup() -> None:
     for tmp in _EXTRACTED:
         shutil.rmtree(tmp.name, ignore_errors=True)
+
+
+def _float(text, where: str, problems: Problems) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        problems.error(where, f"{text!r} is not a number")
+        problems.raise_if_any()
 
 
 def _value(el, where, problems):
@@ -168,8 +176,8 @@ def load_ssp(path: Path) -> System:
     if path.suffix.lower() == ".ssp":
         try:
             base = _extract(path)
-        except zipfile.BadZipFile:
-            problems.error("$", "not a zip archive: an .ssp is a zip with SystemStructure.ssd at its root")
+        except ArchiveRefused as err:
+            problems.error("$", f"{err}; an .ssp is a zip with SystemStructure.ssd at its root")
             problems.raise_if_any()
         ssd = base / "SystemStructure.ssd"
         if not ssd.is_file():
@@ -177,7 +185,18 @@ def load_ssp(path: Path) -> System:
             problems.raise_if_any()
     else:
         base, ssd = path.parent, path
-    text = ssd.read_text(encoding="utf-8")
+    try:
+        if ssd.stat().st_size > MAX_SSD_BYTES:
+            problems.error("SystemStructure.ssd", f"{ssd.stat().st_size / 2**20:.0f} MB: a system description of "
+                                                  f"more than {MAX_SSD_BYTES / 2**20:.0f} MB is refused")
+            problems.raise_if_any()
+        text = ssd.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        problems.error("SystemStructure.ssd", f"not UTF-8 text ({err}); SSP files are UTF-8 XML")
+        problems.raise_if_any()
+    except OSError as err:
+        problems.error("SystemStructure.ssd", f"cannot read: {err}")
+        problems.raise_if_any()
     try:
         root = ET.fromstring(text.encode())
     except ET.ParseError as err:
@@ -191,6 +210,9 @@ def load_ssp(path: Path) -> System:
     for i, el in enumerate(sys_el.findall("ssd:Elements/ssd:Component", NS)):
         name, source = el.get("name"), el.get("source", "")
         where = f"ssd:Component[{i}] ({name})"
+        if not name or not source:
+            problems.error(f"ssd:Component[{i}]", "a component needs a name and a source (its FMU)")
+            continue
         params = {}
         for p in el.findall("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
                             "ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
@@ -209,8 +231,9 @@ def load_ssp(path: Path) -> System:
         except TypeError:
             problems.error(f"ssd:Connection[{i}]", "needs startElement, startConnector, endElement, endConnector")
     de = root.find("ssd:DefaultExperiment", NS)
-    start = float(de.get("startTime", 0.0)) if de is not None else 0.0
-    stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
+    start = _float(de.get("startTime", "0") if de is not None else "0", "ssd:DefaultExperiment startTime", problems)
+    stop = (_float(de.get("stopTime"), "ssd:DefaultExperiment stopTime", problems)
+            if de is not None and de.get("stopTime") else None)
     step_el = root.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
     if stop is None:
         problems.error("ssd:DefaultExperiment", "no stopTime: the run needs an end")
@@ -226,5 +249,6 @@ def load_ssp(path: Path) -> System:
                 algorithm = master.get("algorithm", algorithm)
                 order = master.get("order").split() if master.get("order") else None
     return System(path=path, name=sys_el.get("name") or root.get("name") or path.stem, components=components,
-                  connections=connections, start=start, stop=stop, step=float(step_el.get("baseStepSize")),
+                  connections=connections, start=start, stop=stop,
+                  step=_float(step_el.get("baseStepSize"), "osp:FixedStepAlgorithm baseStepSize", problems),
                   algorithm=algorithm, order=order, source_text=text)
