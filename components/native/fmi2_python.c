@@ -30,12 +30,43 @@
 
 #define EXPORT __attribute__((visibility("default")))
 
+/* The value references of the last call of each kind, as a Python list: hosts pass the same
+ * arrays every step, so the list is made once. */
+typedef struct {
+    fmi2ValueReference *vr;
+    size_t n;
+    PyObject *list;
+} Refs;
+
+enum { GET_REAL, GET_INTEGER, GET_BOOLEAN, SET_REAL, SET_INTEGER, SET_BOOLEAN, REF_KINDS };
+
 typedef struct {
     PyObject *slave;                   /* the Fmi2Slave instance */
+    PyObject *log_queue;               /* its list of LogMsg (pythonfmu never replaces it) */
     PyObject *strings;                 /* keeps fmi2GetString's results alive until the next call */
+    Refs refs[REF_KINDS];
     fmi2CallbackFunctions cb;
     char *name;
 } Instance;
+
+/* Method and attribute names, made once (interned: the lookups compare pointers). */
+static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_set_real, *s_set_integer,
+    *s_set_boolean, *s_fmi_status;
+
+static int intern_names(void)
+{
+    if (s_do_step)
+        return 0;
+    s_do_step = PyUnicode_InternFromString("do_step");
+    s_get_real = PyUnicode_InternFromString("get_real");
+    s_get_integer = PyUnicode_InternFromString("get_integer");
+    s_get_boolean = PyUnicode_InternFromString("get_boolean");
+    s_set_real = PyUnicode_InternFromString("set_real");
+    s_set_integer = PyUnicode_InternFromString("set_integer");
+    s_set_boolean = PyUnicode_InternFromString("set_boolean");
+    s_fmi_status = PyUnicode_InternFromString("fmi_status");
+    return s_fmi_status ? 0 : -1;
+}
 
 /* --- the interpreter ---------------------------------------------------------------------------- */
 
@@ -116,14 +147,10 @@ static const char *status_category(long status)
 /* The slave's queued log messages to the host; the queue is emptied. */
 static void flush_log(Instance *inst)
 {
-    if (!inst->slave)
+    PyObject *queue = inst->log_queue;
+    if (!queue || PyList_GET_SIZE(queue) == 0)
         return;
-    PyObject *queue = PyObject_GetAttrString(inst->slave, "log_queue");
-    if (!queue || !PyList_Check(queue)) {
-        Py_XDECREF(queue);
-        PyErr_Clear();
-        return;
-    }
+    Py_INCREF(queue);
     Py_ssize_t n = PyList_Size(queue);
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *msg = PyList_GetItem(queue, i); /* borrowed */
@@ -189,7 +216,7 @@ static void log_exception(Instance *inst, const char *what)
 /* fmi2Error when the instance refused (its fmi_status attribute is fmi2Error or worse). */
 static fmi2Status with_refusal(Instance *inst, fmi2Status s)
 {
-    PyObject *v = PyObject_GetAttrString(inst->slave, "fmi_status");
+    PyObject *v = PyObject_GetAttr(inst->slave, s_fmi_status);
     if (!v) {
         PyErr_Clear();
         return s;
@@ -237,6 +264,47 @@ static PyObject *refs(const fmi2ValueReference vr[], size_t n)
     return list;
 }
 
+/* A new reference to the list of ``vr``, made again only when the references change. The list is
+ * handed to the slave, which must not keep or change it (pythonfmu's and ours only read it). */
+static PyObject *cached_refs(Instance *inst, int kind, const fmi2ValueReference vr[], size_t n)
+{
+    Refs *r = &inst->refs[kind];
+    if (r->list && r->n == n && memcmp(r->vr, vr, n * sizeof *vr) == 0) {
+        Py_INCREF(r->list);
+        return r->list;
+    }
+    PyObject *list = refs(vr, n);
+    if (!list)
+        return NULL;
+    fmi2ValueReference *copy = realloc(r->vr, (n ? n : 1) * sizeof *vr);
+    if (!copy)
+        return list;
+    memcpy(copy, vr, n * sizeof *vr);
+    r->vr = copy;
+    r->n = n;
+    Py_XSETREF(r->list, list);
+    Py_INCREF(list);
+    return list;
+}
+
+/* slave.<name>(a[, b]) with a cached method name; fmi2Error (logged) if it raised. Steals a, b. */
+static fmi2Status call2(Instance *inst, PyObject *name, const char *what, PyObject *a, PyObject *b,
+                        PyObject **result)
+{
+    PyObject *r = a ? PyObject_CallMethodObjArgs(inst->slave, name, a, b, NULL) : NULL;
+    Py_XDECREF(a);
+    Py_XDECREF(b);
+    if (!r) {
+        log_exception(inst, what);
+        return fmi2Error;
+    }
+    if (result)
+        *result = r;
+    else
+        Py_DECREF(r);
+    return fmi2OK;
+}
+
 /* --- instances ---------------------------------------------------------------------------------- */
 
 static char *read_text(const char *path)
@@ -263,6 +331,7 @@ EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resource
     inst->cb = *functions;
     inst->name = strdup(name ? name : "");
     PyGILState_STATE gil = PyGILState_Ensure();
+    intern_names();
     char path[4096];
     snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
     char *module_name = read_text(path);
@@ -306,6 +375,10 @@ EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resource
         log_exception(inst, "creating the instance");
         goto fail;
     }
+    inst->log_queue = PyObject_GetAttrString(inst->slave, "log_queue");
+    if (inst->log_queue && !PyList_Check(inst->log_queue))
+        Py_CLEAR(inst->log_queue);
+    PyErr_Clear();
     flush_log(inst);
     Py_DECREF(module);
     Py_DECREF(cls);
@@ -333,8 +406,14 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
     if (!inst)
         return;
     PyGILState_STATE gil = PyGILState_Ensure();
+    flush_log(inst);
     Py_XDECREF(inst->slave);
+    Py_XDECREF(inst->log_queue);
     Py_XDECREF(inst->strings);
+    for (int k = 0; k < REF_KINDS; k++) {
+        Py_XDECREF(inst->refs[k].list);
+        free(inst->refs[k].vr);
+    }
     PyGILState_Release(gil);
     free(inst->name);
     free(inst);
@@ -393,7 +472,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     (void)noPrior;
     BEGIN
     PyObject *r = NULL;
-    status = call(inst, "do_step", Py_BuildValue("(dd)", t, h), &r);
+    status = call2(inst, s_do_step, "do_step", PyFloat_FromDouble(t), PyFloat_FromDouble(h), &r);
     if (r) {
         int ok = PyObject_IsTrue(r);
         Py_DECREF(r);
@@ -406,12 +485,12 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
 
 /* --- values ------------------------------------------------------------------------------------- */
 
-#define GETTER(fmi, method, ctype, convert)                                                        \
+#define GETTER(fmi, method, kind, name, ctype, convert)                                           \
     EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype v[])    \
     {                                                                                              \
         BEGIN                                                                                      \
         PyObject *r = NULL;                                                                        \
-        status = call(inst, method, Py_BuildValue("(N)", refs(vr, n)), &r);                       \
+        status = call2(inst, name, method, cached_refs(inst, kind, vr, n), NULL, &r);             \
         if (r) {                                                                                   \
             PyObject *seq = PySequence_Fast(r, "values");                                          \
             if (!seq || PySequence_Fast_GET_SIZE(seq) != (Py_ssize_t)n) {                          \
@@ -433,9 +512,10 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
         END                                                                                        \
     }
 
-GETTER(fmi2GetReal, "get_real", fmi2Real, PyFloat_AsDouble(item))
-GETTER(fmi2GetInteger, "get_integer", fmi2Integer, (fmi2Integer)PyLong_AsLong(item))
-GETTER(fmi2GetBoolean, "get_boolean", fmi2Boolean, PyObject_IsTrue(item) == 1 ? fmi2True : fmi2False)
+GETTER(fmi2GetReal, "get_real", GET_REAL, s_get_real, fmi2Real, PyFloat_AsDouble(item))
+GETTER(fmi2GetInteger, "get_integer", GET_INTEGER, s_get_integer, fmi2Integer, (fmi2Integer)PyLong_AsLong(item))
+GETTER(fmi2GetBoolean, "get_boolean", GET_BOOLEAN, s_get_boolean, fmi2Boolean,
+       PyObject_IsTrue(item) == 1 ? fmi2True : fmi2False)
 
 EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 {
@@ -464,7 +544,7 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
     END
 }
 
-#define SETTER(fmi, method, ctype, convert)                                                        \
+#define SETTER(fmi, method, kind, name, ctype, convert)                                           \
     EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype v[]) \
     {                                                                                              \
         BEGIN                                                                                      \
@@ -476,15 +556,30 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
             Py_XDECREF(values);                                                                    \
             status = fmi2Error;                                                                    \
         } else {                                                                                   \
-            status = call(inst, method, Py_BuildValue("(NN)", refs(vr, n), values), NULL);         \
+            status = call2(inst, name, method, cached_refs(inst, kind, vr, n), values, NULL);      \
         }                                                                                          \
         END                                                                                        \
     }
 
-SETTER(fmi2SetReal, "set_real", fmi2Real, PyFloat_FromDouble(v[i]))
-SETTER(fmi2SetInteger, "set_integer", fmi2Integer, PyLong_FromLong(v[i]))
-SETTER(fmi2SetBoolean, "set_boolean", fmi2Boolean, PyBool_FromLong(v[i]))
-SETTER(fmi2SetString, "set_string", fmi2String, v[i] ? PyUnicode_FromString(v[i]) : PyUnicode_FromString(""))
+SETTER(fmi2SetReal, "set_real", SET_REAL, s_set_real, fmi2Real, PyFloat_FromDouble(v[i]))
+SETTER(fmi2SetInteger, "set_integer", SET_INTEGER, s_set_integer, fmi2Integer, PyLong_FromLong(v[i]))
+SETTER(fmi2SetBoolean, "set_boolean", SET_BOOLEAN, s_set_boolean, fmi2Boolean, PyBool_FromLong(v[i]))
+
+EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
+{
+    BEGIN
+    PyObject *values = PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; values && i < n; i++)
+        PyList_SET_ITEM(values, i, PyUnicode_FromString(v[i] ? v[i] : ""));
+    if (PyErr_Occurred()) {
+        log_exception(inst, "set_string");
+        Py_XDECREF(values);
+        status = fmi2Error;
+    } else {
+        status = call(inst, "set_string", Py_BuildValue("(NN)", refs(vr, n), values), NULL);
+    }
+    END
+}
 
 /* --- what these FMUs do not offer (canGetAndSetFMUstate="false", no derivatives) --------------- */
 
