@@ -240,3 +240,23 @@ def test_campaign_metrics_against_signals_with_known_answers():
     assert out["at_limit"] == pytest.approx(2.0 / 3.0, abs=2e-3)         # |sin| >= 0.5 two thirds of the time
     assert out["deg"] == pytest.approx(180.0 / math.pi, rel=1e-6)
     assert campaign_metrics.quantity("30 deg", "limit") == pytest.approx(math.radians(30))
+
+
+def test_ctrl_c_stops_the_campaign_cleanly_with_the_rows_so_far_on_disk(tmp_path):
+    path = write_campaign(tmp_path, stop_time=20.0, factors={"U": {"values": [0.3, 0.4, 0.5, 0.6, 0.7]},
+                                             "turn_deg": {"low": 10, "high": 40}},
+                          set={"plant.U0": "U", "reference.heading_table_deg": "0 {turn_deg}"},
+                          design={"type": "grid", "levels": 8})
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "campaign", "run", str(path), "-o", str(out),
+                             "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not list((out / "parts").glob("*.parquet")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C reaches the whole group
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted" in stderr
+    rows = campaigns.read_rows(out)
+    assert 0 < len(rows) < 40 and (rows["status"] == "ok").all()

@@ -108,20 +108,38 @@ def report(out_dir: Path) -> Path:
         a, b = sorted(factors, key=lambda f: -rows[f].nunique())[:2]
         rest = [f for f in factors if f not in (a, b)]
         lines += [f"## Heatmaps over {a} and {b}", "",
-                  "Each cell: the median over the cases of that cell" + (f" (over {', '.join(rest)})" if rest else "")
-                  + "; blank: no case finished ok.", ""]
+                  "One panel per combination of the other factors (" + (", ".join(rest) or "none") + "; over 12 "
+                  "combinations: the median over them); each cell the median of its cases; blank: no case "
+                  "finished ok.", ""]
+        facets = [()] if not rest else sorted({tuple(r) for r in ok[rest].itertuples(index=False)}, key=str)
+        if len(facets) > 12:  # too many panels: the median over the other factors instead
+            facets = [()]
         for m in metrics:
-            table = ok.pivot_table(index=b, columns=a, values=m, aggfunc="median")
-            fig, ax = plt.subplots(figsize=(1.0 + 0.8 * table.shape[1], 1.0 + 0.5 * table.shape[0]))
-            data = table.to_numpy(dtype=float)
-            shown = np.where(np.isfinite(data), data, np.nan)
-            im = ax.imshow(shown, aspect="auto", origin="lower", cmap="viridis")
-            ax.set_xticks(range(table.shape[1]), [_fmt(x) for x in table.columns], rotation=45, fontsize=8)
-            ax.set_yticks(range(table.shape[0]), [_fmt(y) for y in table.index], fontsize=8)
-            for (i, j), val in np.ndenumerate(data):
-                ax.text(j, i, _fmt(val), ha="center", va="center", fontsize=7, color="w")
-            ax.set(xlabel=a, ylabel=b, title=m)
-            fig.colorbar(im, ax=ax)
+            n = len(facets)
+            ncols = min(n, 3)
+            nrows = (n + ncols - 1) // ncols
+            width = 1.0 + 0.8 * ok[a].nunique()
+            height = 1.0 + 0.5 * ok[b].nunique()
+            fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols + 1, height * nrows + 0.5), squeeze=False)
+            for k, facet in enumerate(facets):
+                ax = axes[k // ncols][k % ncols]
+                part = ok
+                for f, v in zip(rest if facet else (), facet):
+                    part = part[part[f] == v]
+                table = part.pivot_table(index=b, columns=a, values=m, aggfunc="median")
+                data = table.to_numpy(dtype=float)
+                im = ax.imshow(np.where(np.isfinite(data), data, np.nan), aspect="auto", origin="lower", cmap="viridis")
+                ax.set_xticks(range(table.shape[1]), [_fmt(x) for x in table.columns], rotation=45, fontsize=8)
+                ax.set_yticks(range(table.shape[0]), [_fmt(y) for y in table.index], fontsize=8)
+                for (i, j), val in np.ndenumerate(data):
+                    ax.text(j, i, _fmt(val), ha="center", va="center", fontsize=7, color="w")
+                title = ", ".join(f"{f}={_fmt(v)}" for f, v in zip(rest, facet)) if facet else m
+                ax.set(xlabel=a, ylabel=b, title=title)
+                fig.colorbar(im, ax=ax)
+            for k in range(n, nrows * ncols):
+                axes[k // ncols][k % ncols].axis("off")
+            if facets != [()]:
+                fig.suptitle(m)
             fig.tight_layout()
             path = figures / f"heatmap_{m}.png"
             fig.savefig(path, dpi=100)

@@ -225,8 +225,18 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
             client = Client(scheduler)
         else:
             import logging
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+            import signal
+            import threading
+            # The workers inherit SIGINT ignored: a Ctrl-C reaches the whole terminal group, and it is
+            # the client that stops the campaign (and then the cluster), not each worker on its own.
+            main = threading.current_thread() is threading.main_thread()
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+            try:
+                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+            finally:
+                if main:
+                    signal.signal(signal.SIGINT, previous)
             client = Client(cluster)
     writer = _Writer(out_dir, run_number)
     bar = None
