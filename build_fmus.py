@@ -122,6 +122,15 @@ def names() -> tuple[str, ...]:
     return FMU_NAMES
 
 
+def builds_into(folder: Path) -> bool:
+    """Only into this project's tree: a system naming /elsewhere/Plant.fmu gets "FMU not found",
+    not a folder made and an FMU built where nobody asked."""
+    try:
+        return Path(folder).resolve().is_relative_to(HERE)
+    except (OSError, ValueError):
+        return False
+
+
 def check_runtime(fmu: Path) -> list[str]:
     """What this machine lacks to run ``fmu`` in a host that is not Python (empty: nothing)."""
     import os

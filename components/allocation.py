@@ -16,9 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .physics import ParameterError, VehicleModel, clip, require_positive, sat
+from .physics import ParameterError, VehicleModel, clip, require_positive, require_range, sat
 
 STATUS_SOLVED = 1  # piqp's PIQP_SOLVED; the rudder baseline reports it too (closed form)
+
+
+W_MAX, Q_MIN = 1e8, 1e-6
+SOLVED = 1  # piqp's status of a solved problem
 
 
 @dataclass
@@ -29,9 +33,10 @@ class AllocatorParameters:
     model: VehicleModel = field(default_factory=VehicleModel)  # the allocator's nominal B(U) and limits
 
     def validate(self) -> None:
-        require_positive("W", self.W)
-        require_positive("Q_rudder", self.Q_rudder)
-        require_positive("Q_bow", self.Q_bow)
+        # Beyond these ratios the QP is ill-conditioned (piqp stops at its iteration limit).
+        require_range("W", self.W, lower=1e-6, upper=W_MAX, valid=f"in [1e-06, {W_MAX:g}]")
+        require_range("Q_rudder", self.Q_rudder, lower=Q_MIN, upper=1e6, valid=f"in [{Q_MIN:g}, 1e+06]")
+        require_range("Q_bow", self.Q_bow, lower=Q_MIN, upper=1e6, valid=f"in [{Q_MIN:g}, 1e+06]")
         self.model.validate()
 
 

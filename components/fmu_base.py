@@ -218,6 +218,8 @@ class AuvSlave(Fmi2Slave):
         self._attributes = {kind: {vr: v.name for vr, v in self.vars.items() if isinstance(v, kind)}
                             for kind in (Real, Integer)}
         self._inputs = tuple(s.name for s in self.VARIABLES if s.causality == INPUT and s.kind is float)
+        self._real_results = tuple(s.name for s in self.VARIABLES
+                                   if s.causality in (OUTPUT, LOCAL) and s.kind is float)
         self._real_parameters = tuple(s.name for s in self.VARIABLES
                                       if s.causality == PARAMETER and s.kind is float)
 
@@ -264,7 +266,16 @@ class AuvSlave(Fmi2Slave):
                                    f"valid is a finite number; the step was not taken")
         if not (step_size > 0.0 and math.isfinite(step_size)):
             return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
+        d = self.__dict__
+        before = [d[n] for n in self._real_results]
         self.step(current_time, step_size)
+        if not math.isfinite(sum(d[n] for n in self._real_results)):  # one test for all of them
+            bad = next(n for n in self._real_results if not math.isfinite(d[n]))
+            value = d[bad]
+            for n, v in zip(self._real_results, before):  # the host keeps reading the last good values
+                d[n] = v
+            return self.refuse(f"the step from t = {current_time:g} s made '{bad}' = {value!r}: the model "
+                               f"diverged (check its parameters); the step was not taken")
         return True
 
     # --- values ---------------------------------------------------------------------------

@@ -4,8 +4,11 @@ step. The physics and control laws live in the model modules, not here.
 """
 from __future__ import annotations
 
+from pythonfmu.enums import Fmi2Status
+
 from . import FMU_NAMES
-from .allocation import AllocatorParameters, QPAllocator, RudderOnlyAllocator, RudderOnlyParameters
+from .allocation import (Q_MIN, SOLVED, W_MAX, AllocatorParameters, QPAllocator, RudderOnlyAllocator,
+                         RudderOnlyParameters)
 from .fmu_base import (GE0, GT0, LE0, AuvSlave, calculated, inp, local, nominal_model,
                        nominal_model_variables, out,
                        param)
@@ -182,11 +185,23 @@ ALLOCATOR_MODEL = ("N_uud", "b0", "alpha", "delta_max", "delta_rate_max", "u_bow
 
 
 class _AllocatorSlave(AuvSlave):
+    unsolved = 0  # steps whose QP was not solved: the first is logged, the count at terminate
+
     def step(self, t: float, h: float) -> None:
         a = self.model.allocate(self.tau_c, self.U, h)
         self.delta_cmd, self.u_bow_cmd, self.tau_alloc, self.residual = (
             a.delta_cmd, a.u_bow_cmd, a.tau_alloc, a.residual)
         self.solver_status, self.iterations = a.status, a.iterations
+        if a.status != SOLVED:
+            self.unsolved += 1
+            if self.unsolved == 1:
+                self.log(f"{self.instance_name}: the QP was not solved at t = {t:g} s (piqp status {a.status}, "
+                         f"tau_c = {self.tau_c:.6g} N.m); the commands are the solver's last iterate. Later "
+                         f"occurrences are counted, not logged", Fmi2Status.warning)
+
+    def terminate(self):
+        if self.unsolved:
+            self.log(f"{self.instance_name}: the QP was not solved in {self.unsolved} steps", Fmi2Status.warning)
 
 
 class Allocator(_AllocatorSlave):
@@ -194,9 +209,10 @@ class Allocator(_AllocatorSlave):
                    "min W (B u - tau_c)^2 + u'Qu in normalised commands, amplitude and rate limits, "
                    "speed-dependent B(U)")
     VARIABLES = (
-        param("W", _QP.W, "1/(N.m)2", "Weight of the moment error", **GT0),
-        param("Q_rudder", _QP.Q_rudder, "1", "Weight of the normalised rudder command delta/delta_max", **GT0),
-        param("Q_bow", _QP.Q_bow, "1", "Weight of the normalised bow command u_bow/u_bow_max", **GT0),
+        param("W", _QP.W, "1/(N.m)2", "Weight of the moment error", min=1e-6, max=W_MAX),
+        param("Q_rudder", _QP.Q_rudder, "1", "Weight of the normalised rudder command delta/delta_max",
+              min=Q_MIN, max=1e6),
+        param("Q_bow", _QP.Q_bow, "1", "Weight of the normalised bow command u_bow/u_bow_max", min=Q_MIN, max=1e6),
         *nominal_model_variables(ALLOCATOR_MODEL),
         param("delta0", 0.0, "rad", "Previous rudder command at the start"),
         param("u_bow0", 0.0, "1", "Previous bow command at the start"),

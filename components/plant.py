@@ -17,6 +17,9 @@ from .physics import (ParameterError, VehicleModel, clip, require_finite, requir
                       require_range, sat)
 
 
+RK4_STABLE_RATIO = 2.5  # h / T below RK4's real-axis stability limit of 2.785, with a margin
+
+
 @dataclass
 class PlantParameters:
     vehicle: VehicleModel = field(default_factory=VehicleModel)
@@ -37,6 +40,12 @@ class PlantParameters:
         require_positive("T_d", self.T_d)
         require_finite("phase_d", self.phase_d)
         require_positive("h_max", self.h_max)
+        # RK4 is stable on a lag of time constant T while h/T < 2.78: refuse what would diverge.
+        for name in ("T_delta", "T_bow", "T_U"):
+            T = getattr(self, name)
+            if self.h_max > RK4_STABLE_RATIO * T:
+                raise ParameterError(name, T, f">= h_max / {RK4_STABLE_RATIO:g} = {self.h_max / RK4_STABLE_RATIO:.3g} s "
+                                              f"with h_max = {self.h_max:g} s (the internal RK4 step), or lower h_max")
 
 
 @dataclass

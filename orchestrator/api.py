@@ -9,6 +9,7 @@ Everything the command line does goes through here.
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -125,7 +126,13 @@ def _run(execution: Execution, handle_signals: bool | None) -> Result:
 
     def on_signal(signum, frame):
         name = signal.Signals(signum).name
-        execution.request_stop(f"{name} received", EXIT_INTERRUPTED if signum == signal.SIGINT else EXIT_FAILED)
+        code = EXIT_INTERRUPTED if signum == signal.SIGINT else EXIT_FAILED
+        if execution.stop_request is not None:
+            # A second signal while one FMU step goes on: leave at once. The log writer sees its
+            # input end and finishes the file, which stays under its private .partial name.
+            os.write(2, f"{name} again: stopping at once; the log stays as a .partial file\n".encode())
+            os._exit(code)
+        execution.request_stop(f"{name} received", code)
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -5,6 +5,7 @@ under the entry-point group ``orchestrator.fmu_builders`` (see pyproject.toml); 
 object with
 
     names() -> iterable of FMU file stems it builds (e.g. "Plant" for Plant.fmu)
+    builds_into(folder: Path) -> bool, optional: whether it may build there (default: anywhere)
     outdated(folder: Path, names) -> list of those missing or older than their sources
     build(folder: Path, names, quiet: bool) -> None
 
@@ -31,16 +32,20 @@ def builders() -> tuple:
 
 
 def builder_for(fmu: Path):
-    """The builder that knows ``fmu``'s stem, or None."""
+    """The builder that knows ``fmu``'s stem and may build into its folder, or None."""
     if fmu.suffix != ".fmu":
         return None
-    return next((b for b in builders() if fmu.stem in tuple(b.names())), None)
+    return next((b for b in builders() if fmu.stem in tuple(b.names())
+                 and getattr(b, "builds_into", lambda folder: True)(fmu.parent)), None)
 
 
 def build_hint(fmu: Path) -> str:
     """What to do about a missing FMU."""
     if builder_for(fmu) is not None:
         return "build it with `python build_fmus.py` (or let `orchestrator run` build it)"
+    if fmu.suffix == ".fmu" and any(fmu.stem in tuple(b.names()) for b in builders()):
+        return (f"{fmu.name} is built by `python build_fmus.py` into its project's fmus/ folder, not into "
+                f"{fmu.parent}; check the path, which is relative to the system file")
     return "check the path, which is relative to the system file"
 
 

@@ -79,6 +79,12 @@ def cmd_run(args) -> int:
     summary = (f"{system.name}: {result.steps} steps, {result.simulated:.2f} s simulated in "
                f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time), "
                f"{result.messages} messages -> {out}")
+    warned = {}
+    for _, component, status, _ in result.log:
+        if status == 1 and component != "orchestrator":
+            warned[component] = warned.get(component, 0) + 1
+    if warned:
+        summary += "; warnings in /log: " + ", ".join(f"{c} {n}" for c, n in warned.items())
     if result.completed:
         print(summary)
         return 0
@@ -114,9 +120,22 @@ def cmd_info(args) -> int:
     return 0
 
 
+def _refused_output(path, inputs=(), kind="an MCAP log", magic=b"\x89MCAP0\r\n") -> bool:
+    """Print why ``path`` cannot be an output (records/output.py) and say so."""
+    from .records.output import OutputRefused, check_output
+    try:
+        check_output(Path(path), inputs, kind, magic)
+        return False
+    except OutputRefused as err:
+        print(f"error: {err}", file=sys.stderr)
+        return True
+
+
 def cmd_recover(args) -> int:
     from .records.logs import recover
 
+    if _refused_output(args.output, [args.file]):
+        return EXIT_INVALID
     try:
         r = recover(Path(args.file), Path(args.output))
     except OSError as err:
@@ -130,12 +149,15 @@ def cmd_recover(args) -> int:
 def _export(args, export) -> int:
     try:
         system = check(load(args.file), build=True)
+        if _refused_output(args.output, [system.path] + [c.fmu for c in system.components],
+                           "a zip archive (.ssp, .fmu)", b"PK"):
+            return EXIT_INVALID
         out = export(system, system.descriptions, Path(args.output))
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
-    except RuntimeError as err:
-        print(f"failed: {err}", file=sys.stderr)
+    except (RuntimeError, OSError) as err:  # e.g. a full disk: one line, exit 1
+        print(f"failed: cannot write {args.output}: {err}", file=sys.stderr)
         return EXIT_FAILED
     print(f"wrote {out}: {len(system.components)} components, {len(system.connections)} connections, "
           f"step {system.step:g} s")

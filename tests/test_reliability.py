@@ -200,3 +200,44 @@ def test_info_into_a_closed_pipe_prints_no_traceback(tmp_path):
     r = subprocess.run(f"{sys.executable} -m orchestrator info {out} | head -n 1", shell=True, cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+
+
+def test_a_diverging_fmu_is_the_one_blamed_and_no_non_finite_value_reaches_the_log(tmp_path, capsys):
+    out = tmp_path / "run.mcap"
+    assert main(["run", str(system_file(tmp_path)), "-o", str(out), "-q",
+                 "--set", "plant.I_z=1e-12", "--set", "plant.N_rdot=0"]) == 1
+    err = capsys.readouterr().err
+    assert "failed: plant: fmi2DoStep returned error" in err and "diverged" in err
+    plant = read_channels(out, ["/plant"])["/plant"]
+    assert all(v is not None for v in plant["psi"]) and all(v is not None for v in plant["r"])
+
+
+def test_unsolved_qps_are_a_warning_in_the_log_and_the_summary_not_silence(tmp_path, capsys):
+    out = tmp_path / "run.mcap"
+    assert main(["run", str(system_file(tmp_path)), "-o", str(out), "-q", "--set", "controller.gain_schedule=constant",
+                 "--set", "controller.K=1e12"]) == 0
+    assert "warnings in /log: allocator" in capsys.readouterr().out
+    messages = read_channels(out, ["/log"])["/log"]["message"]
+    assert sum("the QP was not solved at t" in m for m in messages) == 1      # the first, once
+    assert any("the QP was not solved in" in m and "steps" in m for m in messages)  # and the count
+
+
+def test_other_commands_refuse_outputs_that_would_destroy_something(tmp_path, capsys):
+    system = system_file(tmp_path)
+    assert main(["recover", str(system), "-o", str(system)]) == 2
+    assert main(["export-ssp", str(system), "-o", str(system)]) == 2
+    assert main(["export-ssp", str(system), "-o", str(FMU_DIR / "Plant.fmu")]) == 2
+    assert main(["export-ssp", str(system), "-o", "/dev/full"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("error:") == 4 and "Traceback" not in err
+    assert json.loads(system.read_text())  # untouched
+
+
+def test_a_missing_fmu_outside_the_project_is_not_built_there(tmp_path, capsys):
+    doc = json.loads(system_file(tmp_path).read_text())
+    elsewhere = tmp_path / "elsewhere" / "Plant.fmu"
+    next(c for c in doc["components"] if c["name"] == "plant")["fmu"] = str(elsewhere)
+    (tmp_path / "s.json").write_text(json.dumps(doc))
+    assert main(["run", str(tmp_path / "s.json"), "-q"]) == 2
+    assert "not into" in capsys.readouterr().err
+    assert not elsewhere.parent.exists()

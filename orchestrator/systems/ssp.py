@@ -12,6 +12,7 @@ libcosim's reader is literal about prefixes: the elements it reads are written `
 from __future__ import annotations
 
 import atexit
+import os
 import shutil
 import tempfile
 import zipfile
@@ -123,10 +124,12 @@ def export_ssp(system: System, mds: dict, out: Path) -> Path:
     tree = ssd_document(system, mds, sources)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+    staged = out.with_name(out.name + ".tmp")  # written whole, then moved into place
+    with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ET.tostring(tree.getroot(), encoding="UTF-8", xml_declaration=True))
         for path, arcname in names.items():
             z.write(path, arcname)
+    os.replace(staged, out)
     return out
 
 
