@@ -208,24 +208,24 @@ def cmd_campaign_run(args) -> int:
     return 0
 
 
-def cmd_campaign_status(args) -> int:
-    from .campaigns import status
+def _on_campaign_dir(args, describe) -> int:
+    """``describe(DIR)``'s text printed; a folder that holds no campaign is exit 2."""
     try:
-        print(status(Path(args.dir)))
+        print(describe(Path(args.dir)))
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID
     return 0
+
+
+def cmd_campaign_status(args) -> int:
+    from .campaigns import status
+    return _on_campaign_dir(args, status)
 
 
 def cmd_campaign_report(args) -> int:
     from .campaigns import report
-    try:
-        print(f"wrote {report(Path(args.dir))}")
-    except FileNotFoundError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_INVALID
-    return 0
+    return _on_campaign_dir(args, lambda folder: f"wrote {report(folder)}")
 
 
 def cmd_campaign_rerun(args) -> int:
