@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -35,9 +36,30 @@ def cmd_metrics(args) -> int:
     return 0
 
 
+def refused_folder(folder: str) -> bool:
+    """An output folder must be a folder, or creatable as one, and writable (the files written
+    into it are this package's own: figures, summary.md, metrics.json, runs/*.mcap)."""
+    path = Path(folder)
+    problem = ""
+    try:
+        if path.exists() and not path.is_dir():
+            problem = "exists and is not a folder; give a folder for the figures and tables"
+        else:
+            path.mkdir(parents=True, exist_ok=True)
+            if not os.access(path, os.W_OK):
+                problem = "is not writable"
+    except (OSError, ValueError) as err:
+        problem = f"cannot be made ({err})"
+    if problem:
+        print(f"error: {str(path)[:200]}: {problem}", file=sys.stderr)
+    return bool(problem)
+
+
 def cmd_plot(args) -> int:
     from .plotting import plot
 
+    if refused_folder(args.output):
+        return EXIT_INVALID
     try:
         written = plot([Path(f) for f in args.files], Path(args.output))
     except Exception as err:
@@ -51,6 +73,8 @@ def cmd_plot(args) -> int:
 def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
+    if refused_folder(args.output):
+        return EXIT_INVALID
     try:
         summary = reproduce(Path(args.output), progress=sys.stderr.isatty())
     except RuntimeError as err:

@@ -131,7 +131,8 @@ def _run(execution: Execution, handle_signals: bool | None) -> Result:
             # A second signal while one FMU step goes on: leave at once. The log writer sees its
             # input end and finishes the file, which stays under its private .partial name.
             os.write(2, f"{name} again: stopping at once; the log stays as a .partial file\n".encode())
-            os._exit(code)
+            from .lifecycle import leave
+            leave(code)
         execution.request_stop(f"{name} received", code)
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -51,6 +51,8 @@ def cmd_validate(args) -> int:
         return EXIT_INVALID
     for line in system.warnings:
         print(f"warning: {line}", file=sys.stderr)
+    if system.mcap is not None and _refused_output(system.mcap, [system.path] + [c.fmu for c in system.components]):
+        return EXIT_INVALID  # the file's own output.mcap: where run would fail
     print(f"{args.file}: valid: {len(system.components)} components, {len(system.connections)} connections, "
           f"{system.steps} steps of {system.step:g} s ({system.algorithm})")
     return 0

@@ -12,9 +12,15 @@ import os
 import sys
 
 
-def leave(code: int) -> None:
-    from .master.slave import cleanup
+def cleanup() -> None:
+    """Remove every temporary folder of this process (unpacked FMUs and SSP archives)."""
+    from .master.slave import cleanup as unpacked_fmus
+    from .systems.ssp import _cleanup as unpacked_ssps
+    unpacked_fmus()
+    unpacked_ssps()
 
+
+def leave(code: int) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     cleanup()

@@ -241,3 +241,37 @@ def test_a_missing_fmu_outside_the_project_is_not_built_there(tmp_path, capsys):
     assert main(["run", str(tmp_path / "s.json"), "-q"]) == 2
     assert "not into" in capsys.readouterr().err
     assert not elsewhere.parent.exists()
+
+
+def test_a_write_error_of_the_log_writer_ends_the_run_with_one_line_and_a_recoverable_log(tmp_path):
+    """A file-size limit makes the writer's writes fail as a full disk would (EFBIG; Python
+    ignores SIGXFSZ), after about 1 MB of log."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 20, 1 << 20))
+
+    out = tmp_path / "run.mcap"
+    r = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(ROOT / "ssp" / "scenario3.json"), "-o",
+                        str(out), "-q", "--no-build"], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                       preexec_fn=limit)
+    assert r.returncode == 1, r.stderr
+    failed = [line for line in r.stderr.splitlines() if line.startswith("failed:")]
+    assert len(failed) == 1 and "File too large" in failed[0] and "Traceback" not in r.stderr, r.stderr
+    partial = next(tmp_path.glob("run.mcap.*.partial"))
+    assert main(["recover", str(partial), "-o", str(tmp_path / "fixed.mcap")]) == 0
+    assert len(read_channels(tmp_path / "fixed.mcap", ["/plant"])["/plant"]["t"]) > 100
+
+
+def test_validate_refuses_an_output_the_run_could_not_write(tmp_path, capsys):
+    assert main(["validate", str(system_file(tmp_path, output__mcap=str(tmp_path)))]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_reproduce_and_plot_refuse_an_output_that_is_not_a_folder(tmp_path, capsys):
+    from auv_study.__main__ import main as study
+    notes = tmp_path / "notes.txt"
+    notes.write_text("keep me")
+    assert study(["reproduce", "-o", str(notes)]) == 2
+    assert study(["plot", str(notes), "-o", str(notes)]) == 2
+    assert notes.read_text() == "keep me" and "not a folder" in capsys.readouterr().err

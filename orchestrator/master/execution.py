@@ -190,4 +190,5 @@ class Execution:
             try:
                 obs.finished(result)
             except RunFailed as err:  # e.g. the log writer failed: the run's record is not whole
-                result.fail(str(err))
+                if result.completed or "log writer" not in result.reason:
+                    result.fail(str(err))

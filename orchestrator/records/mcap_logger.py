@@ -85,6 +85,7 @@ class McapLogger(Observer):
         self._sequence = 0
         self.started_ = False
         self.closed = False
+        self.writer_stopped = False
         self.writer_report: dict = {}
 
     def signals(self) -> set[str] | None:
@@ -101,10 +102,15 @@ class McapLogger(Observer):
         return None if "*" in chosen else chosen
 
     def _send(self, kind: bytes, payload: bytes) -> None:
+        if self.writer_stopped:
+            return  # said once (the run ends on it); the messages of the fault path go nowhere
         try:
             self.pipe.write(frame(kind, payload))
-        except (BrokenPipeError, ValueError):
-            raise RunFailed(f"the log writer stopped: {self._writer_error()}") from None
+        except (BrokenPipeError, ValueError, OSError):
+            self.writer_stopped = True
+            raise RunFailed(f"the log writer stopped: {self._writer_error()}; what it wrote is in "
+                            f"{self.target.partial} (python -m orchestrator recover {self.target.partial} "
+                            f"-o FIXED.mcap)") from None
 
     def _send_json(self, kind: bytes, obj) -> None:
         self._send(kind, json.dumps(obj).encode())
