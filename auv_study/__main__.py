@@ -84,6 +84,32 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_bound(args) -> int:
+    import math
+    from .bound import minimum_settling_time
+
+    if not (args.speed >= 0 and math.isfinite(args.speed)) or not (0 < abs(args.step_deg) <= 360) \
+            or not (0 < args.band_deg < abs(args.step_deg)):
+        print("error: valid are --speed >= 0 m/s, 0 < |--step-deg| <= 360 and 0 < --band-deg < |--step-deg|",
+              file=sys.stderr)
+        return EXIT_INVALID
+    b = minimum_settling_time(math.radians(args.step_deg), args.speed, math.radians(args.band_deg),
+                              disturbance=args.disturbance, disturbance_time0=args.disturbance_t0)
+    if b.status != "solved":
+        print(f"failed: {b.status}", file=sys.stderr)
+        return EXIT_FAILED
+    if args.json:
+        print(json.dumps({"bound_s": b.time_s, "bang_bang_s": b.bang_bang_s, "step_deg": args.step_deg,
+                          "speed": args.speed, "band_deg": args.band_deg, "hold_s": b.hold_s,
+                          "disturbance": args.disturbance}))
+    else:
+        print(f"{args.step_deg:g} deg at {args.speed:g} m/s, band {args.band_deg:g} deg"
+              f"{' with the disturbance' if args.disturbance else ''}: the shortest settling time is "
+              f"{b.time_s:.3f} s (bang-bang without damping or actuator dynamics: {b.bang_bang_s:.3f} s; "
+              f"the band held {b.hold_s:g} s after it)")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m auv_study",
                                 description="The AUV heading loop: metrics, figures, the paper's comparison.")
@@ -98,6 +124,15 @@ def parser() -> argparse.ArgumentParser:
     plo.add_argument("files", nargs="+", metavar="RUN.mcap")
     plo.add_argument("-o", "--output", required=True, metavar="DIR")
     plo.set_defaults(func=cmd_plot)
+
+    bnd = sub.add_parser("bound", help="the physical limit: the shortest settling time of a heading step (CasADi)")
+    bnd.add_argument("--speed", type=float, default=0.4, help="constant speed, m/s (default 0.4)")
+    bnd.add_argument("--step-deg", type=float, default=90.0, help="the heading step, deg (default 90)")
+    bnd.add_argument("--band-deg", type=float, default=1.0, help="the settling band, deg (default 1)")
+    bnd.add_argument("--disturbance", action="store_true", help="with the plant's sinusoidal disturbance")
+    bnd.add_argument("--disturbance-t0", type=float, default=0.0, help="the time the step starts at (its phase)")
+    bnd.add_argument("--json", action="store_true")
+    bnd.set_defaults(func=cmd_bound)
 
     rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")
     rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR")

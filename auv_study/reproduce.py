@@ -17,7 +17,7 @@ from components.physics import VehicleModel
 
 from . import paper
 from .metrics import Metrics, fmt, run_metrics, table
-from .paper import BANG_BANG_S3, S2_STEPS, WINDOWS
+from .paper import BANG_BANG_S3, S2_STEPS, S3_SPEED, S3_TURN_RAD, WINDOWS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO_FILES = [f"scenario{n}{v}" for n in (1, 2, 3) for v in ("", "_rudder", "_pid")] + \
@@ -130,12 +130,25 @@ def reproduce(out: Path, progress: bool = True) -> Path:
                      + " / ".join(f"{r.sat_rudder:.0%}" for r in row) + " |")
     rm = m["scenario3_refmodel"]
     lines += ["", "## The paper's claims", "", "| claim | paper | these runs | reproduced |", "| --- | --- | --- | --- |"]
-    for claim, paper, ours, ok in claims(m, logs):
-        lines.append(f"| {claim} | {paper} | {ours} | {'yes' if ok else '**no**'} |")
+    for claim, theirs, ours, ok in claims(m, logs):
+        lines.append(f"| {claim} | {theirs} | {ours} | {'yes' if ok else '**no**'} |")
     lines += ["", "## Beyond the paper: scenario 3 towards the bang-bang bound", "",
               f"Bang-bang bound (no damping, full authority {VehicleModel().tau_max(0.4):.2f} N·m at 0.4 m/s): "
               f"{BANG_BANG_S3:.1f} s. "
               f"SMC-CA: {s3_fmt(m['scenario3'])}; SMC-CA + reference model: {s3_fmt(rm)}.", ""]
+    from .bound import minimum_settling_time
+    bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True, disturbance_time0=WINDOWS["scenario3"][0])
+    lines += ["## The physical limit of scenario 3's turn", "",
+              f"The shortest time after which the vehicle can stay within 1° of the new heading, with both "
+              f"actuators' amplitude, rate and lag, B(U) and d33(U, r) at 0.4 m/s and the disturbance as in the run "
+              f"(`python -m auv_study bound --step-deg 90 --speed 0.4 --disturbance --disturbance-t0 30`): "
+              f"**{bound.time_s:.2f} s** (bang-bang, no damping, instant actuators: {BANG_BANG_S3:.2f} s).", "",
+              "| controller | settling 1° (s) | settling / bound |", "| --- | ---: | ---: |"]
+    for n in [n for n in SCENARIO_FILES if n.startswith("scenario3")]:
+        x = m[n]
+        lines.append(f"| {x.controller} | {fmt(x.settling_1deg_s, '{:.2f}')} | "
+                     f"{fmt(x.settling_1deg_s / bound.time_s, '{:.2f}')} |")
+    lines += [""]
     lines += ["## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures] + [""]
     (out / "summary.md").write_text("\n".join(lines))
     (out / "metrics.json").write_text(json.dumps({n: x.as_dict() for n, x in m.items()}, indent=1, default=str))

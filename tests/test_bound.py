@@ -1,0 +1,48 @@
+"""The physical limit of a heading step (auv_study/bound.py) against the bang-bang solution, its
+growth with the step, and the best controllers' co-simulated settling times."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import orchestrator
+from auv_study.bound import minimum_settling_time
+from auv_study.metrics import result_metrics
+from auv_study.paper import WINDOWS
+from components.physics import VehicleModel
+from components.plant import PlantParameters
+from fmu_harness import ROOT
+
+STEP = math.radians(90.0)
+
+
+def test_with_instant_actuators_and_no_damping_the_bound_is_the_bang_bang_time():
+    v = VehicleModel(N_ur=0.0, N_rr=0.0, delta_rate_max=1e3, u_bow_rate_max=1e3)
+    p = PlantParameters(vehicle=v, T_delta=1e-3, T_bow=1e-3)
+    tau, m33, n = v.tau_max(0.4), v.m33, 200
+    for band in (1e-7, 1e-3):
+        b = minimum_settling_time(STEP, 0.4, band, vehicle=v, plant=p, intervals=n)
+        # Full moment one way then the other, to rest at the band's far edge; the band is entered
+        # while braking over its width 2 band: T = 2 sqrt(m33 (step + band)/tau) - sqrt(4 band m33/tau).
+        expected = 2 * math.sqrt(m33 * (STEP + band) / tau) - math.sqrt(4 * band * m33 / tau)
+        assert b.status == "solved"
+        # The actuators' rates are constant over each of the n intervals: each reversal of the
+        # moment takes one interval, so the discrete optimum is within about an interval.
+        assert abs(b.time_s - expected) <= 1.5 * b.time_s / n, (band, b.time_s, expected)
+    assert expected < 2 * math.sqrt(m33 * STEP / tau)  # the band saves time, as it should
+
+
+def test_the_bound_grows_with_the_step():
+    times = [minimum_settling_time(math.radians(s), 0.4).time_s for s in (10, 20, 45, 90)]
+    assert all(a < b for a, b in zip(times, times[1:])), times
+
+
+def test_no_controller_settles_faster_than_the_bound():
+    bound = minimum_settling_time(STEP, 0.4, disturbance=True, disturbance_time0=30.0).time_s
+    for name in ("scenario3", "scenario3_refmodel", "scenario3_rudder", "scenario3_pid"):
+        result = orchestrator.simulate(ROOT / "ssp" / f"{name}.json")
+        settle = result_metrics(result, WINDOWS["scenario3"]).settling_1deg_s
+        assert bound <= settle, (name, bound, settle)
+    # and the real actuators and damping cost time against the ideal bang-bang figure
+    assert bound > 2 * math.sqrt(VehicleModel().m33 * STEP / VehicleModel().tau_max(0.4))
