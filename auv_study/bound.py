@@ -62,7 +62,7 @@ def minimum_settling_time(step_rad: float, speed: float, band_rad: float = math.
     W = opti.variable(2, n1 + n2)          # actuator rates on the intervals
 
     def f(x, w, t):
-        psi, r, delta, u = x[0], x[1], x[2], x[3]
+        r, delta, u = x[1], x[2], x[3]
         damping = (-v.N_ur * speed - v.N_rr * ca.sqrt(r * r + 1e-8)) * r
         tau_d = p.A_d * ca.sin(2 * math.pi * (t + disturbance_time0) / p.T_d + p.phase_d) if disturbance else 0
         return ca.vertcat(r, (b_r * delta + b_b * u - damping + tau_d) / v.m33, w[0], w[1])

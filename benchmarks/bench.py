@@ -134,7 +134,6 @@ def variant_models(stop: float, qp_times: list | None = None) -> dict:
     """The same loop over the plain models: what Python spends on the physics and control."""
     from components.allocation import QPAllocator
     from components.plant import PlantParameters, YawPlant
-    from components.physics import VehicleModel
     from components.reference import ReferenceGenerator, ReferenceParameters
     from components.smc import SlidingModeController
     ref = ReferenceGenerator(ReferenceParameters(heading_table_deg="0 30; 30 -60"))

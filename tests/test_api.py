@@ -2,7 +2,6 @@
 observer and manipulator interfaces, against the command line and the plant's own equations."""
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import pytest
 
 import orchestrator
 from auv_study.bound import minimum_settling_time

@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 
-import build_fmus
-from fmu_harness import FMU_DIR, ROOT, FmuUnderTest, fmu_path
+from fmu_harness import ROOT, FmuUnderTest, fmu_path
 
 HOST_SOURCE = ROOT / "tests" / "native" / "fmi_host.c"
 STEPS, H = 1000, 0.01

@@ -4,8 +4,6 @@ cannot be instantiated. Each case is a class of input, not one example."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 import time

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -192,8 +191,8 @@ def _setter(value, kind: str, factor_names: list[str]):
 
 
 def _numeric(values: dict) -> dict:
-    return {k: v for k, v in values.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
-            or isinstance(v, bool)}
+    """The factors an expression can use: the numbers (and booleans, as 0 and 1)."""
+    return {k: v for k, v in values.items() if isinstance(v, (int, float))}
 
 
 def _show(values: dict) -> str:
@@ -213,6 +212,3 @@ def _schema_message(err) -> str:
         return f"{err.instance!r} is not one of {err.validator_value}"
     return err.message
 
-
-def finite(x) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)

@@ -22,7 +22,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                        fmi2Integer, fmi2Real, fmi2ValueReference)
 
 from ..errors import RunFailed
-from ..status import Status, failed
+from ..status import Status
 from ..systems.archives import unpack
 
 RECORDABLE_CAUSALITIES = ("input", "output", "local")  # parameters are read once, after initialization
