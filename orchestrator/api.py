@@ -80,10 +80,7 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
         try:
             watchers.append(McapLogger(path, system.flush_interval, system.signals))
         except OutputRefused as err:  # another run holds the log
-            from .errors import Problems
-            problems = Problems(system.path)
-            problems.error("output", str(err))
-            problems.raise_if_any()
+            _refuse_output(system, err)
     if record:
         watchers.append(Recorder(None if record == ALL else list(record)))
     if progress:
@@ -107,15 +104,20 @@ TIMEOUT = "timeout"  # how a result's reason starts when the run hit its time li
 
 def output_path(system: System, output) -> Path:
     """``output`` if the log may go there (records/output.py), else ``InvalidSystem`` saying why."""
-    from .errors import Problems
     from .records.output import OutputRefused, check_output
     inputs = [system.path] + [c.fmu for c in system.components]
     try:
         return check_output(Path(output), inputs)
     except OutputRefused as err:
-        problems = Problems(system.path)
-        problems.error("output", str(err))
-        problems.raise_if_any()
+        _refuse_output(system, err)
+
+
+def _refuse_output(system: System, err: Exception) -> None:
+    """An output refusal as the InvalidSystem every other refusal is."""
+    from .errors import Problems
+    problems = Problems(system.path)
+    problems.error("output", str(err))
+    problems.raise_if_any()
 
 
 def _run(execution: Execution, handle_signals: bool | None) -> Result:

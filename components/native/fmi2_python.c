@@ -90,6 +90,23 @@ static void prepend_paths(const char *paths)
     free(copy);
 }
 
+/* ``folder`` as sys.path[0], moved there if it was elsewhere. */
+static void put_first_on_path(const char *folder)
+{
+    PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
+    PyObject *f = PyUnicode_DecodeFSDefault(folder);
+    if (sys_path && f) {
+        Py_ssize_t at = PySequence_Contains(sys_path, f) == 1 ? PySequence_Index(sys_path, f) : -1;
+        if (at != 0) {
+            if (at > 0)
+                PySequence_DelItem(sys_path, at);
+            PyList_Insert(sys_path, 0, f);
+        }
+    }
+    Py_XDECREF(f);
+    PyErr_Clear();
+}
+
 /* 0 when an interpreter runs (already, or started here); else -1 with the reason in err. */
 EXPORT int fmu_python_start(const char *home, const char *paths, char *err, size_t n)
 {
@@ -342,21 +359,7 @@ EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resource
         host_log(inst, fmi2Error, "logStatusError", path);
         goto fail;
     }
-    prepend_paths(resources);
-    {
-        /* resources first on sys.path: the FMU's own modules win over others of the same name */
-        PyObject *sys_path = PySys_GetObject("path");
-        PyObject *r = PyUnicode_DecodeFSDefault(resources);
-        if (sys_path && r && PySequence_Contains(sys_path, r) == 1) {
-            Py_ssize_t at = PySequence_Index(sys_path, r);
-            if (at > 0) {
-                PySequence_DelItem(sys_path, at);
-                PyList_Insert(sys_path, 0, r);
-            }
-        }
-        Py_XDECREF(r);
-        PyErr_Clear();
-    }
+    put_first_on_path(resources); /* the FMU's own modules win over others of the same name */
     module = PyImport_ImportModule(module_name);
     if (!module) {
         log_exception(inst, "importing the FMU's model");
