@@ -16,13 +16,14 @@ from .physics import (HULL_LENGTH, I_Z, N_RDOT, NPRIME_DELTA, RHO, ParameterErro
                       rudder_coefficient)
 from .pid import PIDController, PIDParameters
 from .plant import PlantParameters, PlantState, YawPlant
-from .reference import ReferenceGenerator, ReferenceModelParameters, ReferenceParameters
+from .planner import PlannerParameters
+from .reference import REFERENCE_MODELS, ReferenceGenerator, ReferenceModelParameters, ReferenceParameters
 from .smc import SMCParameters, SlidingModeController
 
 # The models' defaults, written once in their dataclasses.
 _V, _P, _X = VehicleModel(), PlantParameters(), PlantState()
 _SMC, _PID, _QP, _RUDDER = SMCParameters(), PIDParameters(), AllocatorParameters(), RudderOnlyParameters()
-_REF, _REFMODEL = ReferenceParameters(), ReferenceModelParameters()
+_REF, _REFMODEL, _PLAN = ReferenceParameters(), ReferenceModelParameters(), PlannerParameters()
 
 # Inputs of both heading controllers (the PID takes the same ones, so the two are interchangeable).
 CONTROLLER_INPUTS = (
@@ -243,6 +244,10 @@ class RudderAllocator(_AllocatorSlave):
                                self.delta0)
 
 
+REFERENCE_MODEL = ("m33", "N_ur", "N_rr", "N_uud", "b0", "alpha", "delta_max", "delta_rate_max", "u_bow_max",
+                   "u_bow_rate_max")
+
+
 class Reference(AuvSlave):
     description = ("Heading and speed reference from profile tables, with an optional third-order "
                    "reference model (Fossen) limiting the desired yaw rate and acceleration")
@@ -257,6 +262,17 @@ class Reference(AuvSlave):
         param("zeta", _REFMODEL.zeta, "1", "Reference model relative damping", **GT0),
         param("rate_max", _REFMODEL.rate_max, "rad/s", "Reference model yaw-rate limit", **GT0),
         param("accel_max", _REFMODEL.accel_max, "rad/s2", "Reference model yaw-acceleration limit", **GT0),
+        param("reference_model", _REF.reference_model, None,
+              f"{' or '.join(map(repr, REFERENCE_MODELS))}: the third-order filter, or the fastest turn of the "
+              "nominal model at the predicted speed, planned at each new target (with the margins below)"),
+        param("authority_margin", _PLAN.authority_margin, "1",
+              "planned: share of the authority tau_max_hat(U) the path demands", **GT0),
+        param("jerk_margin", _PLAN.jerk_margin, "1",
+              "planned: share of the actuators' moment slew rate the path demands", **GT0),
+        param("T_U_hat", _PLAN.T_U_hat, "s", "planned: nominal surge lag, predicting the speed from U_cmd", **GT0),
+        param("T_delta_hat", _PLAN.T_delta_hat, "s", "planned: nominal rudder lag (the feed-forward's lead)", **GT0),
+        param("T_bow_hat", _PLAN.T_bow_hat, "s", "planned: nominal bow thruster lag (the feed-forward's lead)", **GT0),
+        *nominal_model_variables(REFERENCE_MODEL),
         out("psi_d", 0.0, "rad", "Desired heading"),
         out("psi_d_dot", 0.0, "rad/s", "Desired yaw rate"),
         out("psi_d_ddot", 0.0, "rad/s2", "Desired yaw acceleration"),
@@ -266,10 +282,14 @@ class Reference(AuvSlave):
     def make_model(self) -> ReferenceGenerator:
         model = ReferenceModelParameters(wn=self.wn, zeta=self.zeta, rate_max=self.rate_max,
                                          accel_max=self.accel_max)
+        planner = PlannerParameters(authority_margin=self.authority_margin, jerk_margin=self.jerk_margin,
+                                    T_U_hat=self.T_U_hat, T_delta_hat=self.T_delta_hat, T_bow_hat=self.T_bow_hat,
+                                    model=nominal_model(self, REFERENCE_MODEL))
         ref = ReferenceGenerator(ReferenceParameters(
             heading_table_deg=self.heading_table_deg, speed_table=self.speed_table,
             heading_interpolation=self.heading_interpolation, speed_interpolation=self.speed_interpolation,
-            use_reference_model=bool(self.use_reference_model), model=model))
+            use_reference_model=bool(self.use_reference_model), reference_model=self.reference_model,
+            model=model, planner=planner))
         self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = ref.at(0.0)
         return ref
 

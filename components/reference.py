@@ -9,6 +9,9 @@ mass-spring-damper, all poles at -wn for zeta = 1) with the desired rate and acc
 so that the demanded manoeuvre stays within the vehicle's authority:
 
     psi_d''' = wn^3 (psi_r - psi_d) - (2 zeta + 1) wn^2 psi_d' - (2 zeta + 1) wn psi_d''
+
+The planned reference (``reference_model = "planned"``) follows instead the fastest turn the
+nominal model allows at the predicted speed, with margins (components/planner.py).
 """
 from __future__ import annotations
 
@@ -17,8 +20,10 @@ import math
 from dataclasses import dataclass
 
 from .physics import ParameterError, require_positive, sat, ssa
+from .planner import PlannedPath, PlannerParameters, actuator_lag, plan
 
 INTERPOLATIONS = ("previous", "linear")
+REFERENCE_MODELS = ("filter", "planned")
 
 
 @dataclass(frozen=True)
@@ -105,6 +110,34 @@ class ReferenceModel:
         return x, v, a
 
 
+class PlannedReference:
+    """A new path is planned whenever the target moves; between, the path is read off its table.
+
+    A target that moves during a turn starts the new path from the current heading at rest (the
+    rate steps to zero; the scenarios move the target only at rest)."""
+
+    def __init__(self, params: PlannerParameters, psi0: float, U0: float):
+        params.validate()
+        self.p = params
+        self.U = U0                                   # the predicted speed
+        self.path, self.start, self.target = None, 0.0, psi0
+        self.psi = psi0
+
+    def step(self, t: float, h: float, target: float, U_cmd: float) -> tuple[float, float, float]:
+        self.U += (U_cmd - self.U) * min(1.0, h / self.p.T_U_hat)
+        if ssa(target - self.target) != 0.0:
+            psi_now = self.path.at(t - self.start)[0] if self.path else self.psi
+            distance = ssa(target - psi_now)  # the short way round
+            self.path = PlannedPath(psi_now, distance, plan(distance, self.p, self.U))
+            self.start, self.target = t, target
+            self.lead = actuator_lag(self.p, self.U)
+        if self.path is None:
+            return self.psi, 0.0, 0.0
+        psi, rate, _ = self.path.at(t + h - self.start)
+        _, _, accel = self.path.at(t + h - self.start + self.lead)  # ahead by the actuators' lag
+        return psi, rate, accel
+
+
 @dataclass
 class ReferenceParameters:
     heading_table_deg: str = "0 30"
@@ -112,7 +145,9 @@ class ReferenceParameters:
     heading_interpolation: str = "previous"
     speed_interpolation: str = "previous"
     use_reference_model: bool = False
+    reference_model: str = "filter"
     model: ReferenceModelParameters | None = None
+    planner: PlannerParameters | None = None
 
 
 class ReferenceGenerator:
@@ -127,8 +162,15 @@ class ReferenceGenerator:
                                    "speed_interpolation")
         if min(self.speed.values) < 0.0:
             raise ParameterError("speed_table", p.speed_table, "speeds >= 0 m/s")
-        self.filter = (ReferenceModel(p.model or ReferenceModelParameters(), self.heading(0.0)[0])
-                       if p.use_reference_model else None)
+        if p.reference_model not in REFERENCE_MODELS:
+            raise ParameterError("reference_model", p.reference_model, f"one of {list(REFERENCE_MODELS)}")
+        psi0 = self.heading(0.0)[0]
+        if not p.use_reference_model:
+            self.filter = None
+        elif p.reference_model == "filter":
+            self.filter = ReferenceModel(p.model or ReferenceModelParameters(), psi0)
+        else:
+            self.filter = PlannedReference(p.planner or PlannerParameters(), psi0, self.speed(0.0)[0])
 
     def at(self, t: float) -> tuple[float, float, float, float]:
         """Reference at time t without the filter (the filter is stateful: use ``step``)."""
@@ -140,6 +182,10 @@ class ReferenceGenerator:
         if self.filter is None:
             return self.at(t + h)
         target = self.heading(t + h)[0]
-        psi_d, rate, accel = self.filter.step(h, target)
-        return psi_d, rate, accel, self.speed(t + h)[0]
+        U_cmd = self.speed(t + h)[0]
+        if isinstance(self.filter, PlannedReference):
+            psi_d, rate, accel = self.filter.step(t, h, target, U_cmd)
+        else:
+            psi_d, rate, accel = self.filter.step(h, target)
+        return psi_d, rate, accel, U_cmd
 

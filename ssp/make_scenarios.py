@@ -7,7 +7,8 @@ shared structure is written, and a test checks that the committed files are what
 - scenarioN_rudder.json     SMC with the rudder-only allocator (the paper's "without CA")
 - scenarioN_pid.json        PID with the QP allocator (the paper's baseline)
 - scenario3_paper_gains.json  SMC-CA with the paper's lambda=50, K=3, phi=0.01
-- scenario3_refmodel.json   SMC-CA behind a reference model tuned towards the bang-bang bound
+- scenarioN_refmodel.json   SMC-CA behind a reference model tuned towards the bang-bang bound
+- scenarioN_planned.json    SMC-CA behind the planned reference (the nominal model's fastest turn)
 """
 from __future__ import annotations
 
@@ -35,9 +36,14 @@ VARIANTS = {
     "_refmodel": ("SMC-CA behind the third-order reference model (wn=2, rate 0.32 rad/s, "
                   "acceleration 0.25 rad/s2), tuned towards the 6.0 s bang-bang bound", "SMC.fmu",
                   "Allocator.fmu", {}),
+    "_planned": ("SMC-CA behind the planned reference: the fastest turn of the nominal model at the "
+                 "predicted speed, with margins, planned at each new target", "SMC.fmu", "Allocator.fmu", {}),
 }
-# Reference-model settings of the _refmodel variant (docs/results.md: how they were chosen).
-REFERENCE_MODEL = {"use_reference_model": True, "wn": 2.0, "rate_max": 0.32, "accel_max": 0.25}
+# Reference-model settings of the _refmodel and _planned variants (docs/results.md, docs/robustness.md).
+REFERENCE_MODELS = {
+    "_refmodel": {"use_reference_model": True, "wn": 2.0, "rate_max": 0.32, "accel_max": 0.25},
+    "_planned": {"use_reference_model": True, "reference_model": "planned"},
+}
 
 CONNECTIONS = [
     ("reference.psi_d", "controller.psi_d"),
@@ -65,7 +71,7 @@ def system(n: int, variant: str) -> dict:
         "components": [
             {"name": "reference", "fmu": "../fmus/Reference.fmu",
              "parameters": {"heading_table_deg": table, "speed_table": SPEED,
-                            **(REFERENCE_MODEL if variant == "_refmodel" else {})}},
+                            **REFERENCE_MODELS.get(variant, {})}},
             {"name": "controller", "fmu": f"../fmus/{controller}", "parameters": gains},
             {"name": "allocator", "fmu": f"../fmus/{allocator}", "parameters": {}},
             {"name": "plant", "fmu": "../fmus/Plant.fmu", "parameters": {"psi0": 0.0, "U0": 0.4}},
@@ -77,13 +83,81 @@ def system(n: int, variant: str) -> dict:
     }
 
 
+# The study's campaigns (docs/robustness.md): one file per controller and campaign, so that every
+# controller runs the same cases (same seed) and each result folder holds one controller.
+CONTROLLERS = {"smc-ca": "", "smc-rudder": "_rudder", "pid-ca": "_pid", "smc-ca-refmodel": "_refmodel",
+               "smc-ca-planned": "_planned"}
+ENVELOPE_SPEEDS = [0.2, 0.3, 0.4, 0.6, 0.8, 1.0, 1.2, 1.6]     # m/s
+ENVELOPE_STEPS_DEG = [10, 20, 45, 90, 135, 170]
+ENVELOPE_STOP_S = 60.0
+ENVELOPE_STEP_TIME_S = 0.01  # the step comes after the first step, so that a reference model starts at 0
+# Model error of the plant (the controller and allocator keep the nominal model): each factor
+# scales one plant constant; m33 = I_z - N_rdot is scaled through I_z with N_rdot = -30 kept.
+UNCERTAINTY_FACTORS = {
+    "m33_scale": {"low": 0.7, "high": 1.3},
+    "N_ur_scale": {"low": 0.7, "high": 1.3},
+    "N_rr_scale": {"low": 0.7, "high": 1.3},
+    "N_uud_scale": {"low": 0.7, "high": 1.3},
+    "b0_scale": {"low": 0.7, "high": 1.3},
+    "alpha_scale": {"low": 0.7, "high": 1.3},
+    "A_d": {"low": 0.0, "high": 2.0},
+    "T_d": {"low": 4.0, "high": 16.0},
+    "phase_d": {"low": 0.0, "high": 6.283185307179586},
+}
+UNCERTAINTY_SET = {
+    "plant.I_z": "20 * m33_scale + 30 * (m33_scale - 1)",
+    "plant.N_ur": "-7 * N_ur_scale",
+    "plant.N_rr": "-49 * N_rr_scale",
+    "plant.Nprime_delta": "0.00505 * N_uud_scale",
+    "plant.b0": "14 * b0_scale",
+    "plant.alpha": "4 * alpha_scale",
+    "plant.A_d": "A_d",
+    "plant.T_d": "T_d",
+    "plant.phase_d": "phase_d",
+}
+UNCERTAINTY_BASE_POINTS = 128   # Saltelli: 128 (9 + 2) = 1408 cases per controller
+
+
+def envelope(controller: str) -> dict:
+    return {
+        "name": f"envelope-{controller}",
+        "description": "The speed envelope: one heading step from rest at constant speed, with the "
+                       "scenarios' disturbance (1 N.m, 8 s); docs/robustness.md.",
+        "system": f"../scenario1{CONTROLLERS[controller]}.json",
+        "stop_time": ENVELOPE_STOP_S,
+        "factors": {"U": {"values": ENVELOPE_SPEEDS}, "step_deg": {"values": ENVELOPE_STEPS_DEG}},
+        "set": {"plant.U0": "U", "reference.speed_table": "0 {U}", "reference.heading_table_deg": f"0 0; {ENVELOPE_STEP_TIME_S} {{step_deg}}"},
+        "design": {"type": "grid"},
+        "metrics": [{"name": "step", "kind": "auv.heading_step", "after": ENVELOPE_STEP_TIME_S}],
+        "keep_logs": "failed",
+    }
+
+
+def uncertainty(controller: str) -> dict:
+    return {
+        "name": f"uncertainty-{controller}",
+        "description": "Model uncertainty on scenario 3's profile: plant constants scaled by U[0.7, 1.3], "
+                       "the disturbance's amplitude, period and phase drawn; docs/robustness.md.",
+        "system": f"../scenario3{CONTROLLERS[controller]}.json",
+        "factors": UNCERTAINTY_FACTORS,
+        "set": UNCERTAINTY_SET,
+        "design": {"type": "saltelli", "samples": UNCERTAINTY_BASE_POINTS, "seed": 7},
+        "metrics": [{"name": "first", "kind": "auv.heading_step", "before": 30.0},
+                    {"name": "turn", "kind": "auv.heading_step", "after": 30.0}],
+        "keep_logs": "failed",
+    }
+
+
 def files() -> dict[str, str]:
     out = {}
     for n in SCENARIOS:
-        for variant in ("", "_rudder", "_pid"):
+        for variant in ("", "_rudder", "_pid", "_refmodel", "_planned"):
             out[f"scenario{n}{variant}.json"] = json.dumps(system(n, variant), indent=2) + "\n"
-    for variant in ("_paper_gains", "_refmodel"):
+    for variant in ("_paper_gains",):
         out[f"scenario3{variant}.json"] = json.dumps(system(3, variant), indent=2) + "\n"
+    for controller in CONTROLLERS:
+        out[f"campaigns/envelope-{controller}.json"] = json.dumps(envelope(controller), indent=2) + "\n"
+        out[f"campaigns/uncertainty-{controller}.json"] = json.dumps(uncertainty(controller), indent=2) + "\n"
     return out
 
 

@@ -1,0 +1,131 @@
+"""A planned heading manoeuvre: the fastest rest-to-rest turn of the nominal model, with margins.
+
+At each new target the path is planned once, on the nominal model at the predicted speed
+(docs/robustness.md, "A reference at the limit"): the moment, damping included, is
+``authority_margin`` x tau_max_hat(U) at most and slews no faster than ``jerk_margin`` x what the
+actuators' rate limits allow, b_rudder delta_rate_max + b_bow u_bow_rate_max. The turn is the
+bang-bang of that moment: slew to +tau and hold, slew to -tau and hold, then slew back to zero as
+the rate dies, the switch time found by bisection so that the path stops on the target. The
+nominal damping d33_hat(U, r) r is in the path: it costs rate while turning and helps braking.
+
+The path is tabulated at plan time; the feed-forward acceleration is read ``lead`` seconds ahead,
+the nominal actuators' lag, so that the moment arrives when the path needs it.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field
+
+from .physics import VehicleModel, clip, require_positive, require_range
+
+@dataclass
+class PlannerParameters:
+    authority_margin: float = 0.9  # 1, share of tau_max_hat(U) the path may demand
+    jerk_margin: float = 0.6       # 1, share of the actuators' moment slew rate
+    T_U_hat: float = 1.0           # s, nominal surge lag: the speed predicted from the command
+    T_delta_hat: float = 0.1       # s, nominal rudder lag
+    T_bow_hat: float = 0.2         # s, nominal bow thruster lag
+    model: VehicleModel = field(default_factory=VehicleModel)  # the nominal model
+
+    def validate(self) -> None:
+        for name in ("authority_margin", "jerk_margin"):
+            require_range(name, getattr(self, name), 1e-3, 1.0, "in (0, 1]")
+        for name in ("T_U_hat", "T_delta_hat", "T_bow_hat"):
+            require_positive(name, getattr(self, name))
+        self.model.validate()
+
+
+PLAN_STEP = 0.01  # s, the path's table step
+
+
+def turn(distance: float, switch: float, moment: float, slew: float, m: VehicleModel, U: float,
+         record: bool = False):
+    """Run the bang-bang turn on the nominal model, braking from ``switch`` (s): the heading covered
+    when the rate dies, and the (t, psi, r, accel) rows when ``record``."""
+    t, x, r, tau, releasing = 0.0, 0.0, 0.0, 0.0, False
+    rows = [] if record else None
+    for _ in range(200_000):
+        # a step ends exactly at the switch, so that the heading covered is continuous in it
+        h = min(PLAN_STEP, switch - t) if t < switch else PLAN_STEP
+        if h < 1e-12:
+            t = switch
+            continue
+        if t >= switch:
+            # release when the rate left is what slewing the moment back to zero removes, with the
+            # damping at about half the rate over that slew
+            releasing = releasing or (tau < 0.0 and r <= (0.5 * tau * tau / slew
+                                                         + m.d33(U, 0.5 * r) * 0.5 * r * -tau / slew) / m.m33)
+            want = 0.0 if releasing else -moment
+        else:
+            want = moment
+        tau += clip(want - tau, -slew * h, slew * h)
+        accel = (tau - m.d33(U, r) * r) / m.m33
+        if record:
+            rows.append((t, x, r, accel))  # the state at t and the acceleration over the step
+        r_next = r + h * accel
+        stop = t >= switch and (r_next <= 0.0 or (releasing and tau == 0.0))
+        if stop and r_next <= 0.0:  # at rest within this step
+            h_stop = r / -accel if accel < 0.0 else 0.0
+            x += r * h_stop + 0.5 * accel * h_stop * h_stop
+            t += h_stop
+            r_next = 0.0
+        else:
+            x += h * (r + 0.5 * h * accel)
+            t += h
+        r = r_next
+        if stop:
+            break
+    if record:
+        rows.append((t, x, 0.0, 0.0))
+    return x, rows
+
+
+def plan(distance: float, p: PlannerParameters, U: float):
+    """The path rows (t, psi, r, accel) of the turn by |distance| (rad) at speed U, from psi = 0."""
+    m = p.model
+    moment = p.authority_margin * m.tau_max(U)
+    slew = p.jerk_margin * (m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max)
+    d = abs(distance)
+    if moment <= 0.0 or slew <= 0.0 or d == 0.0:
+        return [(0.0, 0.0, 0.0, 0.0)]
+    lo, hi = 0.0, 1.0
+    while turn(d, hi, moment, slew, m, U)[0] < d:  # a switch time that goes too far
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e4:
+            break
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if turn(d, mid, moment, slew, m, U)[0] < d else (lo, mid)
+    x, rows = turn(d, lo, moment, slew, m, U, record=True)
+    scale = d / x if x > 0 else 1.0  # the last millimetre of the bisection, spread over the path
+    return [(t, psi * scale, r * scale, a * scale) for t, psi, r, a in rows]
+
+
+class PlannedPath:
+    """A planned turn from psi0 by ``distance`` (signed), evaluated at any time since its start."""
+
+    def __init__(self, psi0: float, distance: float, rows):
+        self.sign = 1.0 if distance >= 0.0 else -1.0
+        self.t = [row[0] for row in rows]
+        self.rows = rows
+        self.end = self.t[-1]
+        self.psi0, self.psi_end = psi0, psi0 + distance
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """psi, rate, acceleration at time t since the start (at rest on the target after the end)."""
+        if t >= self.end:
+            return self.psi_end, 0.0, 0.0
+        k = max(bisect.bisect_right(self.t, t) - 1, 0)
+        t0, x0, r0, a0 = self.rows[k]
+        t1, x1, r1, a1 = self.rows[k + 1]
+        w = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+        return (self.psi0 + self.sign * (x0 + w * (x1 - x0)), self.sign * (r0 + w * (r1 - r0)),
+                self.sign * (a0 + w * (a1 - a0)))
+
+
+def actuator_lag(p: PlannerParameters, U: float) -> float:
+    """The nominal actuators' lag, weighted by their share of the authority at speed U."""
+    m = p.model
+    rudder, bow = m.b_rudder(U) * m.delta_max, m.b_bow(U) * m.u_bow_max
+    return (rudder * p.T_delta_hat + bow * p.T_bow_hat) / (rudder + bow) if rudder + bow > 0.0 else 0.0

@@ -1,0 +1,77 @@
+"""The planned reference (components/planner.py): against the bang-bang solution, against its own
+limits checked from the path alone, and through Reference.fmu."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from components.physics import VehicleModel
+from components.planner import PlannedPath, PlannerParameters, plan
+from fmu_harness import FmuUnderTest, fmu_path
+
+STEP = math.radians(90.0)
+
+
+def path_arrays(distance, params, U):
+    rows = np.array(plan(distance, params, U))
+    return rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]
+
+
+def test_without_damping_and_with_fast_actuators_the_path_is_the_bang_bang_turn():
+    v = VehicleModel(N_ur=0.0, N_rr=0.0, delta_rate_max=1e4, u_bow_rate_max=1e4)
+    for margin in (1.0, 0.8):
+        p = PlannerParameters(authority_margin=margin, jerk_margin=1.0, model=v)
+        t, psi, r, a = path_arrays(STEP, p, 0.4)
+        expected = 2.0 * math.sqrt(v.m33 * STEP / (margin * v.tau_max(0.4)))
+        assert t[-1] == pytest.approx(expected, rel=0.01), margin
+        assert psi[-1] == pytest.approx(STEP, abs=1e-9) and abs(r[-1]) < 1e-9
+
+
+@pytest.mark.parametrize("U, step_deg", [(0.2, 170), (0.4, 90), (0.8, 45), (1.6, 10)])
+def test_the_path_keeps_its_moment_and_slew_limits_and_stops_on_the_target(U, step_deg):
+    p = PlannerParameters()
+    m = p.model
+    t, psi, r, a = path_arrays(math.radians(step_deg), p, U)
+    # the moment the path needs, damping included, from its own acceleration and rate
+    moment = m.m33 * a + np.array([m.d33(U, x) * x for x in r])
+    tau = p.authority_margin * m.tau_max(U)
+    slew = p.jerk_margin * (m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max)
+    assert np.max(np.abs(moment)) <= tau * (1 + 1e-9)
+    jumps = np.abs(np.diff(moment))  # row k holds the moment over the step from t[k] to t[k + 1]
+    assert np.max(jumps[:-1] / np.diff(t)[1:]) <= slew * 1.02
+    assert jumps[-1] <= 0.15 * tau  # at rest a little before the moment is back to zero
+    assert np.all(np.diff(psi) >= -1e-12)                    # no overshoot, no turning back
+    assert psi[-1] == pytest.approx(math.radians(step_deg), abs=1e-9) and r[-1] == 0.0
+    # the path uses the authority: the moment reaches the limit unless the turn is too short
+    assert np.max(moment) >= 0.5 * tau
+
+
+def test_a_longer_turn_takes_longer_and_a_negative_one_is_the_mirror_image():
+    p = PlannerParameters()
+    ends = [plan(math.radians(s), p, 0.4)[-1][0] for s in (10, 20, 45, 90, 135, 170)]
+    assert all(x < y for x, y in zip(ends, ends[1:]))
+    left, right = PlannedPath(0.0, -STEP, plan(-STEP, p, 0.4)), PlannedPath(0.0, STEP, plan(STEP, p, 0.4))
+    for time in (0.5, 2.0, 4.0):
+        assert left.at(time)[0] == pytest.approx(-right.at(time)[0])
+
+
+def test_reference_fmu_follows_the_planned_turn_and_replans_when_the_target_moves():
+    ref = FmuUnderTest(fmu_path("Reference"), heading_table_deg="0 0; 1 90; 20 45", speed_table="0 0.4",
+                       use_reference_model=True, reference_model="planned")
+    ref.initialize()
+    rows = ref.run(40.0, 0.01, ("psi_d", "psi_d_dot", "psi_d_ddot"))
+    ref.close()
+    t = np.array([r["t"] for r in rows])
+    psi = np.array([r["psi_d"] for r in rows])
+    rate = np.array([r["psi_d_dot"] for r in rows])
+    assert np.degrees(psi[t < 1.0]).max() == 0.0
+    assert math.degrees(psi[np.searchsorted(t, 19.9)]) == pytest.approx(90.0, abs=1e-6)
+    assert math.degrees(psi[-1]) == pytest.approx(45.0, abs=1e-6)
+    # psi_d_dot integrates to psi_d (trapezoids)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * np.diff(t) * (rate[1:] + rate[:-1]))])
+    assert np.max(np.abs(integral - psi)) < 2e-3
+    # the planned turn's duration, as planned on its own
+    moving = t[(t > 1.0) & (t < 20.0) & (np.abs(psi - STEP) > 1e-9)]
+    assert moving[-1] - 1.0 == pytest.approx(plan(STEP, PlannerParameters(), 0.4)[-1][0], abs=0.02)
