@@ -10,7 +10,11 @@ A factor is discrete (``values``), a range (``low``/``high``, uniform) or a dist
 - ``lhs``, ``sobol``: scipy.stats.qmc's Latin hypercube and scrambled Sobol' points in [0, 1)^d,
   mapped through each factor's inverse distribution (a discrete factor: an even share of [0, 1)
   per value);
-- ``random``: Monte Carlo, numpy's generator from ``SeedSequence(seed)``.
+- ``random``: Monte Carlo, numpy's generator from ``SeedSequence(seed)``;
+- ``saltelli``: SALib's Saltelli extension of Sobol' points for variance-based sensitivity:
+  ``samples`` = N base points give N (d + 2) cases (first and total order indices), N (2 d + 2)
+  with ``"second_order": true``; N a power of 2. Every case is still uniform in the unit cube, so
+  the rows are also a Monte Carlo sample of the factors' distributions.
 
 All cases are made in the client before any worker starts, in index order: the seed alone fixes
 them, whatever the number of workers or the order in which cases finish.
@@ -120,9 +124,22 @@ def cases(factor_list: list[Factor], design: dict) -> list[dict]:
     from scipy.stats import qmc
     if kind == "lhs":
         unit = qmc.LatinHypercube(d=d, seed=np.random.default_rng(np.random.SeedSequence(seed))).random(n)
+    elif kind == "saltelli":
+        unit = saltelli_unit_points(d, n, design.get("second_order", False), seed)
+        n = len(unit)
     elif kind == "sobol":
         unit = qmc.Sobol(d=d, scramble=True, seed=np.random.default_rng(np.random.SeedSequence(seed))).random(n)
     else:
         unit = np.random.default_rng(np.random.SeedSequence(seed)).random((n, d))
     columns = [f.from_unit(unit[:, j]) for j, f in enumerate(factor_list)]
     return [{f.name: columns[j][i] for j, f in enumerate(factor_list)} for i in range(n)]
+
+
+def saltelli_unit_points(d: int, base: int, second_order: bool, seed: int) -> np.ndarray:
+    """SALib's Saltelli sample of [0, 1)^d (rows in the order its estimators expect)."""
+    from SALib.sample import sobol as saltelli
+    if base < 2 or base & (base - 1):
+        raise DesignError(f"$.design.samples: {base}: a saltelli design needs a power of 2 (e.g. 64, 128, 256)")
+    problem = {"num_vars": d, "names": [f"x{j}" for j in range(d)], "bounds": [[0.0, 1.0]] * d}
+    unit = saltelli.sample(problem, base, calc_second_order=second_order, scramble=True, seed=seed)
+    return np.clip(unit, 0.0, np.nextafter(1.0, 0.0))  # from_unit maps [0, 1)

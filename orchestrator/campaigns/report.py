@@ -65,6 +65,36 @@ def _fmt(x) -> str:
     return str(x)
 
 
+MAX_SENSITIVITY_METRICS = 12
+
+
+def sensitivity_lines(design: dict, factors: list[str], rows, metrics: list[str]) -> list[str]:
+    """Sobol' first-order and total indices per metric (the first 12 that vary) of a saltelli design."""
+    from .sensitivity import sobol_indices
+    lines = ["## Sensitivity: Sobol' indices", "",
+             "First-order S1 and total ST indices (SALib, ± the 95 % bootstrap half-width); a case whose "
+             "metric is not finite counts at the metric's largest finite value.", ""]
+    shown = 0
+    for m in metrics:
+        if shown == MAX_SENSITIVITY_METRICS:
+            break
+        v = rows[m].to_numpy(dtype=float)
+        if not np.isfinite(v).any() or np.nanmax(v) == np.nanmin(v):
+            continue
+        try:
+            s = sobol_indices(design, factors, rows, m)
+        except ValueError as err:
+            return lines + [str(err), ""]
+        shown += 1
+        lines += [f"**{m}**" + (f" ({s['replaced']} cases not finite)" if s["replaced"] else ""), "",
+                  "| factor | S1 | ST |", "| --- | ---: | ---: |"]
+        for f in sorted(factors, key=lambda f: -s["indices"][f]["ST"]):
+            i = s["indices"][f]
+            lines.append(f"| {f} | {i['S1']:.3f} ± {i['S1_conf']:.3f} | {i['ST']:.3f} ± {i['ST_conf']:.3f} |")
+        lines.append("")
+    return lines
+
+
 def report(out_dir: Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -164,6 +194,8 @@ def report(out_dir: Path) -> Path:
                 ax.set(xlabel=f, ylabel=m)
             lines.append(save(fig, f"distribution_{m}"))
         lines.append("")
+    if doc["design"]["type"] == "saltelli":
+        lines += sensitivity_lines(doc["design"], factors, rows, metrics)
     if metrics:
         worst_by = metrics[0]
         worst = ok.sort_values(worst_by, ascending=False).head(10)
