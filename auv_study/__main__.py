@@ -110,6 +110,18 @@ def cmd_bound(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    from .robustness import CONTROLLERS, main_run
+
+    unknown = sorted(set(args.controllers or ()) - set(CONTROLLERS))
+    if unknown:
+        print(f"error: --controllers {' '.join(unknown)}: valid are {' '.join(CONTROLLERS)}", file=sys.stderr)
+        return EXIT_INVALID
+    if refused_folder(args.output):
+        return EXIT_INVALID
+    return main_run(args)
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m auv_study",
                                 description="The AUV heading loop: metrics, figures, the paper's comparison.")
@@ -133,6 +145,19 @@ def parser() -> argparse.ArgumentParser:
     bnd.add_argument("--disturbance-t0", type=float, default=0.0, help="the time the step starts at (its phase)")
     bnd.add_argument("--json", action="store_true")
     bnd.set_defaults(func=cmd_bound)
+
+    rob = sub.add_parser("robustness", help="the speed envelope and model-uncertainty campaigns of every "
+                                            "controller, their bounds, and docs/robustness.md's results")
+    rob.add_argument("-o", "--output", default="runs/robustness", metavar="DIR",
+                     help="campaign results (resumed when present; default runs/robustness)")
+    rob.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: the cores)")
+    rob.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler instead")
+    rob.add_argument("--controllers", nargs="+", metavar="NAME",
+                     help="only these (smc-ca smc-rudder pid-ca smc-ca-refmodel smc-ca-planned)")
+    rob.add_argument("--report-only", action="store_true", help="write the page from the results already in DIR")
+    rob.add_argument("--doc", default=str(Path(__file__).resolve().parents[1] / "docs" / "robustness.md"),
+                     help="the page to write (its figures go to robustness/ beside it)")
+    rob.set_defaults(func=cmd_robustness)
 
     rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")
     rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR")

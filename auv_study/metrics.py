@@ -68,6 +68,8 @@ def controller_label(meta: dict) -> str:
         label += " (paper gains)"
     if "refmodel" in name:
         label += " + reference model"
+    if "planned" in name:
+        label += " + planned reference"
     return label
 
 

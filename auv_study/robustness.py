@@ -1,0 +1,538 @@
+"""``python -m auv_study robustness``: the study beyond the paper, regenerated in one command.
+
+It runs (or resumes) the shipped campaigns, the speed envelope and the model uncertainty, for every
+controller, computes the bound of every envelope cell, and writes ``docs/robustness.md``'s results
+part with its figures: heatmaps of settling / bound, failure maps, Monte Carlo histograms and
+percentiles, the sensitivity ranking, the worst cases with the command that reruns each, and the
+paper's claims restated over the whole envelope.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from components.physics import VehicleModel
+
+ROOT = Path(__file__).resolve().parents[1]
+CAMPAIGNS = ROOT / "ssp" / "campaigns"
+CONTROLLERS = {  # campaign suffix -> label, in the order of the figures
+    "smc-ca": "SMC-CA",
+    "smc-rudder": "SMC rudder-only",
+    "pid-ca": "PID-CA",
+    "smc-ca-refmodel": "SMC-CA + reference model",
+    "smc-ca-planned": "SMC-CA + planned reference",
+}
+BEST = "smc-ca-planned"
+KINDS = ("envelope", "uncertainty")
+TARGETS = {  # issue 13, part 5
+    "s3_ratio": 1.03, "s3_overshoot_pct": 1.0,
+    "envelope_median_ratio": 1.10, "envelope_worst_ratio": 1.30, "envelope_overshoot_pct": 2.0,
+    "mc_p99_over_nominal": 1.5,
+}
+# A Monte Carlo case fails when a step never settles, the heading ends more than 5 deg off, or the
+# run did not finish ok.
+DIVERGED_DEG = 5.0
+
+
+def campaign_file(kind: str, controller: str) -> Path:
+    return CAMPAIGNS / f"{kind}-{controller}.json"
+
+
+def run(out: Path, workers: int | None = None, scheduler: str | None = None, kinds=KINDS,
+        controllers=tuple(CONTROLLERS), progress: bool | None = None, announce=print) -> None:
+    """Run what is missing of every campaign (``--resume`` semantics) and the envelope's bounds."""
+    from orchestrator import campaigns
+
+    for kind in kinds:
+        for c in controllers:
+            campaign = campaigns.load(campaign_file(kind, c))
+            campaigns.run(campaign, out / f"{kind}-{c}", workers=workers, scheduler=scheduler, resume=True,
+                          progress=progress, announce=announce)
+    if "envelope" in kinds:
+        envelope_bounds(out, processes=workers or 2)
+
+
+def envelope_grid() -> tuple[list[float], list[float], float]:
+    """Speeds, steps and the step time of the envelope campaigns (the first controller's file)."""
+    import json
+    doc = json.loads(campaign_file("envelope", next(iter(CONTROLLERS))).read_text())
+    table = doc["set"]["reference.heading_table_deg"]          # "0 0; <t> {step_deg}"
+    step_time = float(table.split(";")[1].split()[0])
+    return doc["factors"]["U"]["values"], doc["factors"]["step_deg"]["values"], step_time
+
+
+def envelope_bounds(out: Path, processes: int = 1):
+    from . import envelope_bounds as eb
+    speeds, steps, step_time = envelope_grid()
+    import pandas as pd
+    return pd.DataFrame(eb.load_or_compute(out / "bounds.csv", speeds, steps, step_time, processes=processes))
+
+
+# ---------------------------------------------------------------- reading the results
+
+def rows(out: Path, kind: str, controller: str):
+    from orchestrator import campaigns
+    folder = out / f"{kind}-{controller}"
+    if not (folder / "results.parquet").is_file() and not (folder / "parts").is_dir():
+        return None
+    return campaigns.read_rows(folder)
+
+
+def envelope_table(out: Path):
+    """One row per (controller, U, step): the metrics with the bound and settling / bound."""
+    import pandas as pd
+    bounds = envelope_bounds(out)
+    frames = []
+    for c in CONTROLLERS:
+        r = rows(out, "envelope", c)
+        if r is None:
+            continue
+        r = r.copy()
+        r["controller"] = c
+        frames.append(r)
+    if not frames:
+        raise FileNotFoundError(f"{out}: no envelope results; run `python -m auv_study robustness` first")
+    table = pd.concat(frames, ignore_index=True).merge(bounds, left_on=["U", "step_deg"],
+                                                       right_on=["U", "step_deg"], how="left")
+    table["ratio"] = table["step.settling_1deg_s"] / table["bound_s"]
+    return table
+
+
+def failed(r):
+    """Boolean per Monte Carlo row: a step never settled, the heading ended off, or not ok."""
+    never = ~np.isfinite(r["first.settling_1deg_s"]) | ~np.isfinite(r["turn.settling_1deg_s"])
+    off = np.abs(r["turn.steady_mean_deg"]) > DIVERGED_DEG
+    return (r["status"] != "ok") | never | off
+
+
+@dataclass
+class Nominal:
+    first_s: float
+    turn_s: float
+    overshoot_pct: float
+
+
+def nominal_case(controller: str) -> Nominal:
+    """The controller on scenario 3 with the nominal plant (the Monte Carlo's reference point)."""
+    import orchestrator
+    from .metrics import result_metrics
+    from .paper import WINDOWS
+    variant = {"smc-ca": "", "smc-rudder": "_rudder", "pid-ca": "_pid", "smc-ca-refmodel": "_refmodel",
+               "smc-ca-planned": "_planned"}[controller]
+    result = orchestrator.simulate(ROOT / "ssp" / f"scenario3{variant}.json", output=None, build=False)
+    first, turn = (0.0, WINDOWS["scenario3"][0]), WINDOWS["scenario3"]
+    m1, m2 = result_metrics(result, first), result_metrics(result, turn)
+    return Nominal(m1.settling_1deg_s, m2.settling_1deg_s, m2.overshoot_pct)
+
+
+# ---------------------------------------------------------------- the SMC's guarantee
+
+def smc_guarantee(r, speeds=(0.4, 0.8), rate_max: float = 0.4):
+    """Largest model error over the turn, as a share of the switching gain, per Monte Carlo case.
+
+    The SMC's sliding condition holds where K(U) >= |Delta| + eta, Delta the moment the nominal
+    model gets wrong: |Delta| <= |m33 - m33_hat| a_max + |d33 - d33_hat|(U, r_max) r_max
+    + |b_r - b_r_hat| delta_max + |b_b - b_b_hat| u_max + A_d, with a_max the plant's largest
+    acceleration, tau_max(U) / m33, and r_max the turn's largest rate. K(U) = K_factor tau_max_hat(U).
+    The worst of the scenario's two speeds is returned (> 1: the guarantee is violated).
+    """
+    from components.smc import SMCParameters
+    nominal = VehicleModel()
+    K_factor = SMCParameters().K_factor
+    worst = np.zeros(len(r))
+    for U in speeds:
+        m = r["m33_scale"].to_numpy() * nominal.m33
+        N_ur, N_rr = nominal.N_ur * r["N_ur_scale"].to_numpy(), nominal.N_rr * r["N_rr_scale"].to_numpy()
+        b_r = nominal.b_rudder(U) * r["N_uud_scale"].to_numpy()
+        b_b = nominal.b0 * r["b0_scale"].to_numpy() * np.exp(-nominal.alpha * r["alpha_scale"].to_numpy() * U * U)
+        tau_max = b_r * nominal.delta_max + b_b * nominal.u_bow_max
+        d_true = (-N_ur * U - N_rr * rate_max) * rate_max
+        d_hat = nominal.d33(U, rate_max) * rate_max
+        delta = (np.abs(m - nominal.m33) * tau_max / m + np.abs(d_true - d_hat)
+                 + np.abs(b_r - nominal.b_rudder(U)) * nominal.delta_max
+                 + np.abs(b_b - nominal.b_bow(U)) * nominal.u_bow_max + r["A_d"].to_numpy())
+        worst = np.maximum(worst, delta / (K_factor * nominal.tau_max(U)))
+    return worst
+
+
+# ---------------------------------------------------------------- the page
+
+def _f(x, pattern="{:.2f}") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "never" if isinstance(x, float) and x > 0 else "–"
+    return pattern.format(x)
+
+
+def write(out: Path, doc: Path = ROOT / "docs" / "robustness.md", figures: Path | None = None) -> Path:
+    """Write the results part of docs/robustness.md (everything after RESULTS_MARK) and its figures."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures = figures or doc.parent / "robustness"
+    figures.mkdir(parents=True, exist_ok=True)
+    rel = figures.relative_to(doc.parent) if figures.is_relative_to(doc.parent) else figures
+    def save(fig, stem: str, alt: str) -> list[str]:
+        """Write the figure; its markdown lines."""
+        fig.savefig(figures / f"{stem}.png", dpi=90, bbox_inches="tight")
+        plt.close(fig)
+        return [f"![{alt}]({rel}/{stem}.png)", ""]
+
+    env = envelope_table(out)
+    speeds, steps, step_time = envelope_grid()
+    present = [c for c in CONTROLLERS if (env["controller"] == c).any()]
+    mc_stats: dict = {}
+    body = envelope_section(env, present, speeds, steps, step_time, save, plt)
+    body += uncertainty_section(out, present, save, plt, figures, mc_stats)
+    lines = targets_section(env, mc_stats) + limits_section(env, out) + body
+    text = doc.read_text() if doc.is_file() else "# The study beyond the paper\n\n" + RESULTS_MARK + "\n"
+    head = text.split(RESULTS_MARK)[0]
+    doc.write_text(head + RESULTS_MARK + "\n\n" + GENERATED_NOTE + "\n\n" + "\n".join(lines).rstrip() + "\n")
+    return doc
+
+
+RESULTS_MARK = "<!-- results: everything below is written by `python -m auv_study robustness` -->"
+GENERATED_NOTE = ("Regenerate with `python -m auv_study robustness` (runs or resumes the campaigns into "
+                  "`runs/robustness`, then writes this part and `docs/robustness/*.png`; "
+                  "`--report-only` rewrites from the results already there).")
+
+
+def _heatmaps(env, present, speeds, steps, column, title, save, plt, stem, fmt="{:.2f}", vmax=None, cmap="viridis"):
+    n = len(present)
+    fig, axes = plt.subplots(1, n, figsize=(3.7 * n, 3.8), squeeze=False)
+    for ax, c in zip(axes[0], present):
+        part = env[env["controller"] == c]
+        grid = np.full((len(steps), len(speeds)), np.nan)
+        for _, r in part.iterrows():
+            grid[steps.index(r["step_deg"]), speeds.index(r["U"])] = r[column]
+        shown = np.where(np.isfinite(grid), grid, np.nan)
+        im = ax.imshow(shown, origin="lower", aspect="auto", cmap=cmap, vmin=1.0 if column == "ratio" else 0.0,
+                       vmax=vmax)
+        for (i, j), v in np.ndenumerate(grid):
+            ax.text(j, i, "×" if not np.isfinite(v) else fmt.format(v), ha="center", va="center", fontsize=7.5,
+                    color="red" if not np.isfinite(v) else "w")
+        ax.set_xticks(range(len(speeds)), [f"{u:g}" for u in speeds], fontsize=7)
+        ax.set_yticks(range(len(steps)), [f"{s:g}" for s in steps], fontsize=7)
+        ax.set(xlabel="U (m/s)", ylabel="step (deg)" if c == present[0] else None, title=CONTROLLERS[c])
+        ax.title.set_fontsize(8)
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    fig.suptitle(title, fontsize=9)
+    return save(fig, stem, title)
+
+
+def envelope_section(env, present, speeds, steps, step_time, save, plt) -> list[str]:
+    lines = ["## The speed envelope", "",
+             f"Every controller turns from rest by each step at each constant speed (the step at t = {step_time:g} s, "
+             "with the scenarios' disturbance, 1 N·m with an 8 s period), 60 s per run; the bound of each cell is "
+             "the optimal control problem above with that disturbance (`runs/robustness/bounds.csv`). "
+             "`ssp/campaigns/envelope-<controller>.json`, 48 cases each. × marks a cell that never settled "
+             "within the run.", ""]
+    lines += _heatmaps(env, present, speeds, steps, "ratio", "settling time / bound (× never settled)", save, plt,
+                       "envelope_ratio", vmax=2.0)
+    lines += _heatmaps(env, present, speeds, steps, "step.overshoot_pct", "overshoot (%)", save, plt,
+                       "envelope_overshoot", fmt="{:.1f}", vmax=10.0, cmap="magma")
+    lines += ["| controller | median settling / bound | worst cell | cells over 1.3 | never settled | "
+              "overshoot max (%) | cells with overshoot > 2 % |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for c in present:
+        part = env[env["controller"] == c]
+        ratio = part["ratio"].to_numpy(dtype=float)
+        fin = ratio[np.isfinite(ratio)]
+        worst = part.loc[part["ratio"].fillna(np.inf).idxmax()]
+        lines.append(f"| {CONTROLLERS[c]} | {_f(float(np.median(np.where(np.isfinite(ratio), ratio, np.inf))))} | "
+                     f"{_f(float(worst['ratio']))} ({worst['U']:g} m/s, {worst['step_deg']:g}°) | "
+                     f"{int((fin > 1.3).sum())} | {int((~np.isfinite(ratio)).sum())} | "
+                     f"{_f(float(part['step.overshoot_pct'].max()), '{:.1f}')} | "
+                     f"{int((part['step.overshoot_pct'] > 2.0).sum())} |")
+    lines.append("")
+    lines += envelope_actuators(env, present, speeds, steps, save, plt)
+    lines += envelope_claims(env, present, speeds)
+    return lines
+
+
+def envelope_actuators(env, present, speeds, steps, save, plt) -> list[str]:
+    """Per speed, over the steps: both actuators saturated, the bow's share, the commands' activity."""
+    cols = [("step.both_saturated", "both actuators saturated (share of the run)", "{:.1%}"),
+            ("step.bow_share_before", "bow thruster's share of the moment", "{:.0%}"),
+            ("step.sat_rudder", "rudder saturated (share of the run)", "{:.0%}"),
+            ("step.tv_rudder", "rudder command total variation (× δmax)", "{:.1f}"),
+            ("step.tv_bow", "bow command total variation (× max)", "{:.1f}")]
+    fig, axes = plt.subplots(1, len(cols), figsize=(3.2 * len(cols), 2.9))
+    for ax, (col, label, _) in zip(axes, cols):
+        for c in present:
+            part = env[env["controller"] == c]
+            med = [float(part.loc[part["U"] == u, col].median()) for u in speeds]
+            ax.plot(speeds, med, marker="o", ms=3, label=CONTROLLERS[c])
+        ax.set(xlabel="U (m/s)", title=label)
+        ax.title.set_fontsize(7.5)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6)
+    lines = ["### The actuators over the envelope (median over the six steps at each speed)", ""]
+    lines += save(fig, "envelope_actuators", "actuator use over the envelope")
+    lines += ["| speed (m/s) | " + " | ".join(f"{u:g}" for u in speeds) + " |",
+              "| --- |" + " ---: |" * len(speeds)]
+    for c in present:
+        part = env[env["controller"] == c]
+        for col, label, pattern in cols[:2]:
+            lines.append(f"| {CONTROLLERS[c]}: {label} | " +
+                         " | ".join(_f(float(part.loc[part['U'] == u, col].median()), pattern) for u in speeds) + " |")
+    lines.append("")
+    return lines
+
+
+def envelope_claims(env, present, speeds) -> list[str]:
+    lines = ["### The paper's claims over the envelope", ""]
+    if {"smc-ca", "smc-rudder"} <= set(present):
+        by_speed = []
+        for u in speeds:
+            a = env[(env["controller"] == "smc-ca") & (env["U"] == u)].set_index("step_deg")["step.settling_1deg_s"]
+            b = env[(env["controller"] == "smc-rudder") & (env["U"] == u)].set_index("step_deg")["step.settling_1deg_s"]
+            ratio = (b / a).to_numpy(dtype=float)  # inf where the rudder alone never settled
+            by_speed.append((u, float(np.median(np.where(np.isnan(ratio), np.inf, ratio))),
+                             int((~np.isfinite(b.to_numpy(dtype=float))).sum())))
+        lines += ["**Where allocation matters.** Settling time of SMC rudder-only over SMC-CA, median over the steps "
+                  "(never: the rudder alone did not settle within 60 s):", "",
+                  "| U (m/s) | " + " | ".join(f"{u:g}" for u, _, _ in by_speed) + " |",
+                  "| --- |" + " ---: |" * len(by_speed),
+                  "| rudder-only / CA | " + " | ".join(_f(x) for _, x, _ in by_speed) + " |",
+                  "| rudder-only never settled (of 6) | " + " | ".join(str(n) for _, _, n in by_speed) + " |", ""]
+        sat = env[env["controller"] == "smc-rudder"].groupby("U")["step.sat_rudder"].median()
+        lines += ["SMC without allocation keeps its rudder saturated for a median share of the run of " +
+                  ", ".join(f"{sat[u]:.0%} at {u:g} m/s" for u in speeds if u in sat.index) + ".", ""]
+    if "pid-ca" in present:
+        pid = env[env["controller"] == "pid-ca"]
+        never = pid[~np.isfinite(pid["step.settling_1deg_s"].to_numpy(dtype=float))]
+        big = pid[pid["step.overshoot_pct"] > 10.0]
+        where = ("every cell" if len(never) == len(pid) else
+                 ", ".join(f"{r.U:g} m/s {r.step_deg:g}°" for r in never.itertuples()))
+        ripple = pid["step.steady_p2p_deg"].median()
+        lines += [f"**Where PID fails.** PID-CA never settles into the 1° band in {len(never)} of {len(pid)} cells "
+                  f"({where}): its steady oscillation is {ripple:.1f}° peak to peak (median over the cells), and it "
+                  f"overshoots by more than 10 % in {len(big)} cells.", ""]
+    return lines
+
+
+def targets_section(env, mc_stats: dict) -> list[str]:
+    """Issue 13's targets for the best configuration beside what the campaigns measured."""
+    import orchestrator
+    from .bound import minimum_settling_time
+    from .metrics import result_metrics
+    from .paper import S3_SPEED, S3_TURN_RAD, WINDOWS
+    t = TARGETS
+    bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True, disturbance_time0=WINDOWS["scenario3"][0])
+    s3 = result_metrics(orchestrator.simulate(ROOT / "ssp" / "scenario3_planned.json", output=None, build=False),
+                        WINDOWS["scenario3"])
+    part = env[env["controller"] == BEST]
+    ratio = part["ratio"].to_numpy(dtype=float)
+    ratio = np.where(np.isfinite(ratio), ratio, np.inf)
+    over = part["step.overshoot_pct"].to_numpy(dtype=float)
+    worst = part.iloc[int(np.argmax(ratio))]
+    rows = [("scenario 3: settling / bound", f"≤ {t['s3_ratio']:.2f}",
+             f"{s3.settling_1deg_s / bound.time_s:.3f} ({s3.settling_1deg_s:.2f} s / {bound.time_s:.2f} s)",
+             s3.settling_1deg_s / bound.time_s <= t["s3_ratio"]),
+            ("scenario 3: overshoot", f"≤ {t['s3_overshoot_pct']:g} %", f"{s3.overshoot_pct:.2f} %",
+             s3.overshoot_pct <= t["s3_overshoot_pct"]),
+            ("envelope: median settling / bound", f"≤ {t['envelope_median_ratio']:.2f}", f"{np.median(ratio):.3f}",
+             np.median(ratio) <= t["envelope_median_ratio"]),
+            ("envelope: worst cell", f"≤ {t['envelope_worst_ratio']:.2f}",
+             f"{ratio.max():.3f} ({worst['U']:g} m/s, {worst['step_deg']:g}°)", ratio.max() <= t["envelope_worst_ratio"]),
+            ("envelope: overshoot in every cell", f"≤ {t['envelope_overshoot_pct']:g} %",
+             f"max {over.max():.2f} %; {int((over > t['envelope_overshoot_pct']).sum())} of {len(over)} cells over, "
+             f"all of them {', '.join(f'{s:g}°' for s in sorted(set(part.loc[part['step.overshoot_pct'] > t['envelope_overshoot_pct'], 'step_deg'])))}",
+             over.max() <= t["envelope_overshoot_pct"])]
+    if BEST in mc_stats:
+        m = mc_stats[BEST]
+        rows += [("Monte Carlo: failures", "none", f"{m['failures']} of {m['cases']}", m["failures"] == 0),
+                 ("Monte Carlo: p99 turn settling / nominal", f"≤ {t['mc_p99_over_nominal']:.1f}",
+                  f"{m['p99'] / m['nominal']:.2f} ({m['p99']:.2f} s / {m['nominal']:.2f} s)",
+                  m["p99"] / m["nominal"] <= t["mc_p99_over_nominal"])]
+    lines = ["### The best configuration against its targets", "",
+             f"{CONTROLLERS[BEST]} (`ssp/scenario3_planned.json` and the campaigns' `-smc-ca-planned` files):", "",
+             "| target | wanted | measured | met |", "| --- | --- | --- | --- |"]
+    lines += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
+    return lines + ["", "Why the misses are misses is in the sections below (\"What limits it\").", ""]
+
+
+def path_band_entry(step_deg: float, U: float, params) -> float:
+    """When the planned path (no closed loop) enters the 1° band of its target."""
+    from components.planner import plan
+    rows = plan(math.radians(step_deg), params, U)
+    outside = [t for t, psi, _, _ in rows if abs(psi - math.radians(step_deg)) > math.radians(1.0)]
+    return outside[-1] if outside else 0.0
+
+
+def limits_section(env, out: Path) -> list[str]:
+    """What keeps the best configuration from its targets, measured."""
+    from components.planner import PlannerParameters
+    from components.smc import SMCParameters
+    part = env[env["controller"] == BEST]
+    if not len(part):
+        return []
+    chosen, free = PlannerParameters(), PlannerParameters(authority_margin=1.0, jerk_margin=1.0)
+    path = np.array([path_band_entry(r.step_deg, r.U, chosen) / r.bound_s for r in part.itertuples()])
+    ideal = np.array([path_band_entry(r.step_deg, r.U, free) / r.bound_s for r in part.itertuples()])
+    loop = part["ratio"].to_numpy(dtype=float)
+    lines = ["### What limits it", "",
+             f"- **The margins.** The planned path alone, before any closed loop, enters the 1° band at a median "
+             f"{np.median(path):.3f} × the bound (worst {path.max():.3f}); with no margins (k_a = k_j = 1) it would be "
+             f"{np.median(ideal):.3f} × (the rest: the plan aims at the target, not at the band's edge, and ignores the "
+             f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. The "
+             f"margins are what the SMC needs to reject the disturbance and the model error: at k_a = 1 it has nothing left.",
+             ""]
+    over = part[part["step.overshoot_pct"] > TARGETS["envelope_overshoot_pct"]]
+    if len(over):
+        over_deg = over["step.overshoot_pct"] / 100.0 * over["step_deg"]
+        half_ripple = over["step.steady_p2p_deg"] / 2.0
+        smc = SMCParameters()
+        lines += [f"- **The disturbance ripple.** The {len(over)} cells over {TARGETS['envelope_overshoot_pct']:g} % overshoot "
+                  f"are all steps of {', '.join(f'{s:g}°' for s in sorted(set(over['step_deg'])))}: their overshoot, "
+                  f"{over_deg.min():.2f}-{over_deg.max():.2f}°, is the steady ripple the boundary-layer SMC leaves under "
+                  f"the 1 N·m disturbance (half its peak to peak in the same cells: {half_ripple.min():.2f}-"
+                  f"{half_ripple.max():.2f}°), e ≈ A_d φ / (K |jω + λ|) with φ = {smc.phi:g} rad/s, K = "
+                  f"{smc.K_factor:g} τ̂max(U), λ = {smc.lam:g}/s. It is the same for every SMC configuration and "
+                  "no reference can remove it; 2 % of a 10° step is 0.2°.", ""]
+    r = rows(out, "uncertainty", BEST)
+    if r is not None and len(r) and "turn.settling_1deg_s" in r:
+        fail = failed(r)
+        if fail.any():
+            f = r[fail]
+            lines += [f"- **Large, slow disturbances.** The Monte Carlo's {int(fail.sum())} failures have A_d "
+                      f"{f['A_d'].min():.2f}-{f['A_d'].max():.2f} N·m (median {f['A_d'].median():.2f}; over all cases "
+                      f"{r['A_d'].median():.2f}) and periods {f['T_d'].min():.1f}-{f['T_d'].max():.1f} s (median "
+                      f"{f['T_d'].median():.1f}): the same ripple, now wider than the 1° band (steady peak to peak "
+                      f"{f['turn.steady_p2p_deg'].median():.2f}° median in them), mostly where the plant's authority "
+                      f"is low (N_uud scale median {f['N_uud_scale'].median():.2f}).", ""]
+    return lines
+
+
+def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dict) -> list[str]:
+    from orchestrator.campaigns.sensitivity import rank_correlations, sobol_indices
+    import json
+    lines = ["## Model uncertainty", ""]
+    loaded = {}
+    for c in present:
+        r = rows(out, "uncertainty", c)
+        if r is not None and len(r):
+            loaded[c] = r.sort_values("index").reset_index(drop=True)
+    if not loaded:
+        return lines + ["No Monte Carlo results yet.", ""]
+    doc = json.loads(campaign_file("uncertainty", next(iter(loaded))).read_text())
+    factors = list(doc["factors"])
+    n_cases = len(next(iter(loaded.values())))
+    lines += [f"Scenario 3's profile (30° then the 90° turn at 30 s, the speed 0.4 → 0.8 m/s at 40 s) with the plant's "
+              "m33, N_ur, N_rr, N_uud, b0 and alpha each scaled by a factor uniform in [0.7, 1.3], the disturbance's "
+              "amplitude uniform in [0, 2] N·m, its period in [4, 16] s and its phase in [0, 2π); the controller and the "
+              f"allocator keep the nominal model. {n_cases} cases per controller: a Saltelli design of "
+              f"{doc['design']['samples']} base points (SALib), whose every case is also a uniform draw, so that the "
+              "same rows give the percentiles and the Sobol' indices. `ssp/campaigns/uncertainty-<controller>.json`.", "",
+              f"A case fails when a step never settles, the heading ends more than {DIVERGED_DEG:g}° off, or the run "
+              "faults. The nominal column is the controller on the nominal plant.", "",
+              "| controller | failures | nominal turn (s) | turn settling p50 / p95 / p99 / max (s) | p99 / nominal | "
+              "first step p99 (s) | turn overshoot p99 (%) | ripple p50 / p99 (°) |",
+              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    nominal = {}
+    for c, r in loaded.items():
+        nominal[c] = nominal_case(c)
+        fail = failed(r)
+        turn = r["turn.settling_1deg_s"].to_numpy(dtype=float)
+        q = np.percentile(np.where(np.isfinite(turn), turn, np.inf), [50, 95, 99, 100])
+        first = np.percentile(np.where(np.isfinite(r["first.settling_1deg_s"]), r["first.settling_1deg_s"], np.inf), 99)
+        stats[c] = {"failures": int(fail.sum()), "cases": len(r), "p99": float(q[2]), "nominal": nominal[c].turn_s}
+        lines.append(f"| {CONTROLLERS[c]} | {int(fail.sum())} of {len(r)} | {_f(nominal[c].turn_s)} | "
+                     + " / ".join(_f(float(x)) for x in q) + f" | {_f(float(q[2]) / nominal[c].turn_s)} | {_f(float(first))} | "
+                     f"{_f(float(np.nanpercentile(r['turn.overshoot_pct'], 99)), '{:.1f}')} | "
+                     f"{_f(float(r['turn.steady_p2p_deg'].median()))} / {_f(float(r['turn.steady_p2p_deg'].quantile(0.99)))} |")
+    lines.append("")
+    # histograms
+    cols = [("turn.settling_1deg_s", "turn settling (s)"), ("first.settling_1deg_s", "first step settling (s)"),
+            ("turn.overshoot_pct", "turn overshoot (%)"), ("turn.steady_p2p_deg", "steady ripple p-p (°)")]
+    fig, axes = plt.subplots(1, len(cols), figsize=(3.4 * len(cols), 2.9))
+    for ax, (col, label) in zip(axes, cols):
+        for c, r in loaded.items():
+            v = r[col].to_numpy(dtype=float)
+            v = v[np.isfinite(v)]
+            ax.hist(v, bins=40, histtype="step", label=CONTROLLERS[c])
+        ax.set(xlabel=label, ylabel="cases")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6)
+    lines += save(fig, "uncertainty_histograms", "Monte Carlo histograms")
+    # sensitivity
+    lines += ["### What drives the worst cases", "",
+              "Total Sobol' indices S_T of the turn's settling time (SALib, 95 % bootstrap intervals in the csv beside "
+              "the figures; a case that never settles counts at the longest settling time observed), and Spearman's "
+              "rank correlation with the factor:", ""]
+    fig, ax = plt.subplots(figsize=(8.5, 3.0))
+    width = 0.8 / len(loaded)
+    table_rows = []
+    for k, (c, r) in enumerate(loaded.items()):
+        try:
+            s = sobol_indices(doc["design"], factors, r, "turn.settling_1deg_s")
+        except ValueError as err:
+            lines += [f"{CONTROLLERS[c]}: {err}", ""]
+            continue
+        rho = rank_correlations(r, factors, "turn.settling_1deg_s")
+        st = [s["indices"][f]["ST"] for f in factors]
+        ax.bar(np.arange(len(factors)) + k * width, st, width, label=CONTROLLERS[c])
+        ranked = sorted(factors, key=lambda f: -s["indices"][f]["ST"])
+        table_rows.append(f"| {CONTROLLERS[c]} | " + ", ".join(
+            f"{f} {s['indices'][f]['ST']:.2f} (ρ {rho[f]:+.2f})" for f in ranked[:4]) +
+            (f" | {s['replaced']} |"))
+        with (figures / f"sobol_{c}.csv").open("w") as fcsv:
+            fcsv.write("factor,S1,S1_conf,ST,ST_conf,spearman\n")
+            for f in factors:
+                i = s["indices"][f]
+                fcsv.write(f"{f},{i['S1']:.4f},{i['S1_conf']:.4f},{i['ST']:.4f},{i['ST_conf']:.4f},{rho[f]:.4f}\n")
+    ax.set_xticks(np.arange(len(factors)) + 0.4 - width / 2, factors, fontsize=7, rotation=20)
+    ax.set(ylabel="total Sobol' index S_T", title="turn settling time: sensitivity to each factor")
+    ax.legend(fontsize=6)
+    ax.grid(alpha=0.3, axis="y")
+    sensitivity_figure = save(fig, "uncertainty_sensitivity", "Sobol indices")
+    lines += sensitivity_figure
+    lines += ["| controller | the four largest S_T (Spearman ρ) | never-settled cases counted at the max |",
+              "| --- | --- | ---: |"] + table_rows + [""]
+    # the SMC's guarantee
+    if "smc-ca" in loaded:
+        r = loaded["smc-ca"]
+        g = smc_guarantee(r)
+        met = g <= 1.0
+        turn = r["turn.settling_1deg_s"].to_numpy(dtype=float)
+        lines += ["### The sliding-mode gain's guarantee", "",
+                  "K(U) = 1.4 τ̂max(U) must exceed the largest moment the nominal model gets wrong, |Δ| ≤ |m33 − m̂33| a_max "
+                  "+ |d33 − d̂33| r_max + |b_r − b̂_r| δmax + |b_b − b̂_b| u_max + A_d, at both of the scenario's speeds "
+                  "(`auv_study.robustness.smc_guarantee`, r_max = 0.4 rad/s).", "",
+                  f"For SMC-CA the guarantee is met in {int(met.sum())} of {len(r)} cases and violated in "
+                  f"{int((~met).sum())} (largest |Δ| / K = {g.max():.2f}). Turn settling p99: "
+                  f"{_f(float(np.percentile(np.where(np.isfinite(turn[met]), turn[met], np.inf), 99))) if met.any() else '–'} s "
+                  f"where met, {_f(float(np.percentile(np.where(np.isfinite(turn[~met]), turn[~met], np.inf), 99))) if (~met).any() else '–'} s "
+                  f"where violated; failures {int(failed(r)[met].sum())} and {int(failed(r)[~met].sum())}.", ""]
+    # worst cases
+    lines += ["### The worst cases", "", "Each reruns as one fully logged run:", "",
+              "| controller | case | turn settling (s) | " + " | ".join(factors) + " | rerun |",
+              "| --- | ---: | ---: |" + " ---: |" * len(factors) + " --- |"]
+    for c, r in loaded.items():
+        key = r["turn.settling_1deg_s"].fillna(np.inf).replace(np.nan, np.inf)
+        for idx in key.sort_values(ascending=False).index[:3]:
+            w = r.loc[idx]
+            lines.append(f"| {CONTROLLERS[c]} | {int(w['index'])} | {_f(float(w['turn.settling_1deg_s']))} | " +
+                         " | ".join(f"{float(w[f]):.2f}" for f in factors) +
+                         f" | `python -m orchestrator campaign rerun runs/robustness/uncertainty-{c} {int(w['index'])} "
+                         f"-o case.mcap` |")
+    lines.append("")
+    return lines
+
+
+def main_run(args) -> int:
+    out = Path(args.output)
+    if not args.report_only:
+        try:
+            run(out, workers=args.workers, scheduler=args.scheduler,
+                controllers=tuple(args.controllers or CONTROLLERS), progress=sys.stderr.isatty())
+        except Exception as err:
+            print(f"failed: {type(err).__name__}: {err}", file=sys.stderr)
+            return 1
+    path = write(out, Path(args.doc))
+    print(f"wrote {path} and its figures")
+    return 0

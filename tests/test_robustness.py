@@ -1,0 +1,134 @@
+"""The study's claims (docs/robustness.md) on small versions of the shipped campaigns: the same
+files, fewer cells or cases, run through the same campaign machinery on two Dask workers."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from auv_study import envelope_bounds, robustness
+from fmu_harness import ROOT
+from orchestrator import campaigns
+
+SPEEDS, STEPS = [0.2, 1.6], [90]
+
+
+def small_campaign(tmp, kind: str, controller: str, **changes):
+    """The shipped campaign file with ``changes`` applied, written where the test can run it."""
+    path = robustness.campaign_file(kind, controller)
+    doc = json.loads(path.read_text())
+    doc["system"] = str((path.parent / doc["system"]).resolve())
+    doc.update(changes)
+    small = tmp / f"{kind}-{controller}.json"
+    small.write_text(json.dumps(doc))
+    return campaigns.load(small)
+
+
+@pytest.fixture(scope="module")
+def envelope(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("envelope")
+    factors = {"U": {"values": SPEEDS}, "step_deg": {"values": STEPS}}
+    rows = {}
+    for c in ("smc-ca", "smc-rudder", "pid-ca", "smc-ca-planned"):
+        campaign = small_campaign(tmp, "envelope", c, factors=factors)
+        campaigns.run(campaign, tmp / c, workers=2, progress=False, announce=lambda *_: None)
+        rows[c] = campaigns.read_rows(tmp / c).set_index(["U", "step_deg"])
+    step_time = robustness.envelope_grid()[2]
+    bounds = {(r["U"], r["step_deg"]): r["bound_s"] for r in envelope_bounds.compute(SPEEDS, STEPS, step_time)}
+    return rows, bounds
+
+
+def settle(rows, c, U, step=90):
+    return float(rows[c].loc[(U, step), "step.settling_1deg_s"])
+
+
+def test_allocation_matters_at_low_speed_and_stops_mattering_at_high_speed(envelope):
+    rows, _ = envelope
+    # 0.2 m/s: the rudder has 1/64 of its 1.6 m/s authority and the bow thruster almost all of its own
+    low = settle(rows, "smc-rudder", 0.2) / settle(rows, "smc-ca", 0.2)
+    assert not math.isfinite(low) or low > 2.0, low
+    high = settle(rows, "smc-rudder", 1.6) / settle(rows, "smc-ca", 1.6)
+    assert abs(high - 1.0) < 0.05, high  # the bow thruster is gone: both are the rudder alone
+
+
+def test_no_controller_beats_the_bound_and_the_planned_reference_stays_near_it(envelope):
+    rows, bounds = envelope
+    for (U, step), bound in bounds.items():
+        for c in rows:
+            assert settle(rows, c, U, step) >= bound, (c, U, step)
+        planned = settle(rows, "smc-ca-planned", U, step)
+        assert planned <= robustness.TARGETS["envelope_worst_ratio"] * bound, (U, step, planned / bound)
+        assert planned < settle(rows, "smc-ca", U, step)
+        assert rows["smc-ca-planned"].loc[(U, step), "step.overshoot_pct"] <= 2.0
+
+
+def test_pid_never_holds_the_one_degree_band(envelope):
+    rows, _ = envelope
+    for U in SPEEDS:
+        cell = rows["pid-ca"].loc[(U, 90)]
+        assert not math.isfinite(cell["step.settling_1deg_s"]) and cell["step.steady_p2p_deg"] > 2.0, U
+
+
+@pytest.fixture(scope="module")
+def uncertainty(tmp_path_factory):
+    """Six random cases of the Monte Carlo, its disturbance amplitude kept to [0, 1] N.m (the
+    failures of the full campaign all have more)."""
+    tmp = tmp_path_factory.mktemp("uncertainty")
+    factors = json.loads(robustness.campaign_file("uncertainty", "smc-ca").read_text())["factors"]
+    factors["A_d"] = {"low": 0.0, "high": 1.0}
+    out = {}
+    for c in ("smc-ca", "smc-ca-planned"):
+        campaign = small_campaign(tmp, "uncertainty", c, factors=factors,
+                                  design={"type": "random", "samples": 6, "seed": 5})
+        campaigns.run(campaign, tmp / c, workers=2, progress=False, announce=lambda *_: None)
+        out[c] = campaigns.read_rows(tmp / c).sort_values("index").reset_index(drop=True)
+    return out
+
+
+def test_below_one_newton_metre_of_disturbance_no_controller_fails(uncertainty):
+    for c, r in uncertainty.items():
+        assert not robustness.failed(r).any(), c
+
+
+def test_the_planned_reference_wins_unless_the_vehicle_is_heavier_than_its_model(tmp_path):
+    # The path asks for 90 % of the nominal authority: a lighter hull follows it with room to spare,
+    # a 25 % heavier one cannot (it needs 1.25 x the moment for the same acceleration) and overshoots.
+    doc = json.loads(robustness.campaign_file("uncertainty", "smc-ca").read_text())
+    factors = {f: {"values": [1.0]} for f in doc["factors"] if f.endswith("_scale")}
+    factors.update(m33_scale={"values": [0.85, 1.25]}, A_d={"values": [1.0]}, T_d={"values": [8.0]},
+                   phase_d={"values": [0.0]})
+    turn = {}
+    for c in ("smc-ca", "smc-ca-planned"):
+        campaign = small_campaign(tmp_path, "uncertainty", c, factors=factors, design={"type": "grid"})
+        campaigns.run(campaign, tmp_path / c, workers=2, progress=False, announce=lambda *_: None)
+        turn[c] = campaigns.read_rows(tmp_path / c).set_index("m33_scale")
+    light, heavy = turn["smc-ca-planned"].loc[0.85], turn["smc-ca-planned"].loc[1.25]
+    assert light["turn.settling_1deg_s"] < 0.85 * turn["smc-ca"].loc[0.85, "turn.settling_1deg_s"]
+    assert light["turn.overshoot_pct"] < 2.0
+    assert heavy["turn.overshoot_pct"] > 2.0 * turn["smc-ca"].loc[1.25, "turn.overshoot_pct"]
+    assert heavy["turn.settling_1deg_s"] > light["turn.settling_1deg_s"] * 1.2
+
+
+def test_sobol_indices_of_an_analytic_function_from_a_saltelli_design():
+    # Y = x1 + 2 x2 on U[0, 1]^3: Var = 1/12 + 4/12, so S1 = ST = 0.2, 0.8, 0 (additive)
+    import pandas as pd
+    from orchestrator.campaigns import design
+    from orchestrator.campaigns.sensitivity import rank_correlations, sobol_indices
+    spec = {"type": "saltelli", "samples": 1024, "seed": 3}
+    factors = design.factors({n: {"low": 0.0, "high": 1.0} for n in ("x1", "x2", "x3")})
+    cases = design.cases(factors, spec)
+    assert len(cases) == 1024 * 5
+    rows = pd.DataFrame(cases)
+    rows["index"] = range(len(rows))
+    rows["y"] = rows["x1"] + 2 * rows["x2"]
+    s = sobol_indices(spec, ["x1", "x2", "x3"], rows, "y")["indices"]
+    for f, expected in (("x1", 0.2), ("x2", 0.8), ("x3", 0.0)):
+        assert s[f]["S1"] == pytest.approx(expected, abs=0.03), f
+        assert s[f]["ST"] == pytest.approx(expected, abs=0.03), f
+    rho = rank_correlations(rows, ["x1", "x2", "x3"], "y")
+    assert rho["x2"] > rho["x1"] > 0.2 and abs(rho["x3"]) < 0.05
+    # every Saltelli row is a uniform draw: its mean and variance are the uniform's
+    assert np.mean(rows["x1"]) == pytest.approx(0.5, abs=0.01)
+    assert np.var(rows["x3"]) == pytest.approx(1 / 12, abs=0.005)
