@@ -85,7 +85,6 @@ def rows(out: Path, kind: str, controller: str):
 def envelope_table(out: Path):
     """One row per (controller, U, step): the metrics with the bound and settling / bound."""
     import pandas as pd
-    bounds = envelope_bounds(out)
     frames = []
     for c in CONTROLLERS:
         r = rows(out, "envelope", c)
@@ -96,6 +95,7 @@ def envelope_table(out: Path):
         frames.append(r)
     if not frames:
         raise FileNotFoundError(f"{out}: no envelope results; run `python -m auv_study robustness` first")
+    bounds = envelope_bounds(out)
     table = pd.concat(frames, ignore_index=True).merge(bounds, left_on=["U", "step_deg"],
                                                        right_on=["U", "step_deg"], how="left")
     table["ratio"] = table["step.settling_1deg_s"] / table["bound_s"]
@@ -160,6 +160,13 @@ def smc_guarantee(r, speeds=(0.4, 0.8), rate_max: float = 0.4):
 
 
 # ---------------------------------------------------------------- the page
+
+def percentile(values, q):
+    """Percentiles in which a never (inf or NaN) counts as the longest: the order statistic at or
+    above q, so that an inf is reported as never, not as NaN."""
+    v = np.asarray(values, dtype=float)
+    return np.percentile(np.where(np.isnan(v), np.inf, v), q, method="higher")
+
 
 def _f(x, pattern="{:.2f}") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
@@ -347,7 +354,7 @@ def targets_section(env, mc_stats: dict) -> list[str]:
         m = mc_stats[BEST]
         rows += [("Monte Carlo: failures", "none", f"{m['failures']} of {m['cases']}", m["failures"] == 0),
                  ("Monte Carlo: p99 turn settling / nominal", f"≤ {t['mc_p99_over_nominal']:.1f}",
-                  f"{m['p99'] / m['nominal']:.2f} ({m['p99']:.2f} s / {m['nominal']:.2f} s)",
+                  f"{_f(m['p99'] / m['nominal'])} ({_f(m['p99'])} s / {_f(m['nominal'])} s)",
                   m["p99"] / m["nominal"] <= t["mc_p99_over_nominal"])]
     lines = ["### The best configuration against its targets", "",
              f"{CONTROLLERS[BEST]} (`ssp/scenario3_planned.json` and the campaigns' `-smc-ca-planned` files):", "",
@@ -438,12 +445,12 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         nominal[c] = nominal_case(c)
         fail = failed(r)
         turn = r["turn.settling_1deg_s"].to_numpy(dtype=float)
-        q = np.percentile(np.where(np.isfinite(turn), turn, np.inf), [50, 95, 99, 100])
-        first = np.percentile(np.where(np.isfinite(r["first.settling_1deg_s"]), r["first.settling_1deg_s"], np.inf), 99)
+        q = percentile(turn, [50, 95, 99, 100])
+        first = percentile(r["first.settling_1deg_s"], 99)
         stats[c] = {"failures": int(fail.sum()), "cases": len(r), "p99": float(q[2]), "nominal": nominal[c].turn_s}
         lines.append(f"| {CONTROLLERS[c]} | {int(fail.sum())} of {len(r)} | {_f(nominal[c].turn_s)} | "
                      + " / ".join(_f(float(x)) for x in q) + f" | {_f(float(q[2]) / nominal[c].turn_s)} | {_f(float(first))} | "
-                     f"{_f(float(np.nanpercentile(r['turn.overshoot_pct'], 99)), '{:.1f}')} | "
+                     f"{_f(float(percentile(r['turn.overshoot_pct'], 99)), '{:.1f}')} | "
                      f"{_f(float(r['turn.steady_p2p_deg'].median()))} / {_f(float(r['turn.steady_p2p_deg'].quantile(0.99)))} |")
     lines.append("")
     # histograms
@@ -459,6 +466,20 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6)
     lines += save(fig, "uncertainty_histograms", "Monte Carlo histograms")
+    # failure maps over the disturbance (the factors the failures sit in) and the rudder's authority
+    fig, axes = plt.subplots(2, len(loaded), figsize=(3.2 * len(loaded), 5.6), squeeze=False)
+    for k, (c, r) in enumerate(loaded.items()):
+        bad = failed(r).to_numpy()
+        for row, y in enumerate(("T_d", "N_uud_scale")):
+            ax = axes[row][k]
+            ax.scatter(r.loc[~bad, "A_d"], r.loc[~bad, y], s=3, c="#1f77b4", alpha=0.4, label="settles")
+            ax.scatter(r.loc[bad, "A_d"], r.loc[bad, y], s=5, c="#d62728", label="fails")
+            ax.set(xlabel="A_d (N·m)", ylabel=y, title=f"{CONTROLLERS[c]}: {int(bad.sum())} fail" if row == 0 else None)
+            ax.title.set_fontsize(8)
+    axes[0][0].legend(fontsize=6, loc="upper left")
+    lines += ["Where the cases fail (red), over the disturbance's amplitude and period and the rudder's "
+              "effectiveness:", ""]
+    lines += save(fig, "uncertainty_failures", "Monte Carlo failure maps")
     # sensitivity
     lines += ["### What drives the worst cases", "",
               "Total Sobol' indices S_T of the turn's settling time (SALib, 95 % bootstrap intervals in the csv beside "
@@ -499,15 +520,23 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         g = smc_guarantee(r)
         met = g <= 1.0
         turn = r["turn.settling_1deg_s"].to_numpy(dtype=float)
+        from components.smc import SMCParameters
+        smc = SMCParameters()
+        layer_deg = math.degrees(smc.phi / smc.lam)
         lines += ["### The sliding-mode gain's guarantee", "",
                   "K(U) = 1.4 τ̂max(U) must exceed the largest moment the nominal model gets wrong, |Δ| ≤ |m33 − m̂33| a_max "
                   "+ |d33 − d̂33| r_max + |b_r − b̂_r| δmax + |b_b − b̂_b| u_max + A_d, at both of the scenario's speeds "
-                  "(`auv_study.robustness.smc_guarantee`, r_max = 0.4 rad/s).", "",
+                  "(`auv_study.robustness.smc_guarantee`, r_max = 0.4 rad/s, a_max = τmax / m33 of the plant).", "",
                   f"For SMC-CA the guarantee is met in {int(met.sum())} of {len(r)} cases and violated in "
                   f"{int((~met).sum())} (largest |Δ| / K = {g.max():.2f}). Turn settling p99: "
-                  f"{_f(float(np.percentile(np.where(np.isfinite(turn[met]), turn[met], np.inf), 99))) if met.any() else '–'} s "
-                  f"where met, {_f(float(np.percentile(np.where(np.isfinite(turn[~met]), turn[~met], np.inf), 99))) if (~met).any() else '–'} s "
-                  f"where violated; failures {int(failed(r)[met].sum())} and {int(failed(r)[~met].sum())}.", ""]
+                  f"{_f(float(percentile(turn[met], 99))) if met.any() else '–'} s "
+                  f"where met, {_f(float(percentile(turn[~met], 99))) if (~met).any() else '–'} s "
+                  f"where violated; failures {int(failed(r)[met].sum())} and {int(failed(r)[~met].sum())}.", "",
+                  f"What the guarantee gives is reaching the boundary layer, |s| ≤ φ, and there |e| may be as large as "
+                  f"φ / λ = {layer_deg:.1f}°: the 1° band lies inside it, so a met guarantee does not promise settling, "
+                  "and the failures come from the ripple the layer allows, not from a gain too low. It also assumes "
+                  "the actuators deliver the command: where K exceeds the plant's own τmax(U), the allocator "
+                  "saturates and only the authority, not K, bounds the correction.", ""]
     # worst cases
     lines += ["### The worst cases", "", "Each reruns as one fully logged run:", "",
               "| controller | case | turn settling (s) | " + " | ".join(factors) + " | rerun |",
@@ -533,6 +562,10 @@ def main_run(args) -> int:
         except Exception as err:
             print(f"failed: {type(err).__name__}: {err}", file=sys.stderr)
             return 1
-    path = write(out, Path(args.doc))
+    try:
+        path = write(out, Path(args.doc))
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     print(f"wrote {path} and its figures")
     return 0

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from auv_study import envelope_bounds, robustness
-from fmu_harness import ROOT
 from orchestrator import campaigns
 
 SPEEDS, STEPS = [0.2, 1.6], [90]
@@ -132,3 +131,11 @@ def test_sobol_indices_of_an_analytic_function_from_a_saltelli_design():
     # every Saltelli row is a uniform draw: its mean and variance are the uniform's
     assert np.mean(rows["x1"]) == pytest.approx(0.5, abs=0.01)
     assert np.var(rows["x3"]) == pytest.approx(1 / 12, abs=0.005)
+
+
+def test_the_command_refuses_what_it_cannot_do(tmp_path, capsys):
+    from auv_study.__main__ import main
+    assert main(["robustness", "--report-only", "-o", str(tmp_path / "empty"), "--doc", str(tmp_path / "r.md")]) == 2
+    assert "no envelope results" in capsys.readouterr().err
+    assert main(["robustness", "--controllers", "lqr", "-o", str(tmp_path)]) == 2
+    assert "valid are smc-ca" in capsys.readouterr().err
