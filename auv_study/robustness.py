@@ -168,6 +168,11 @@ def percentile(values, q):
     return np.percentile(np.where(np.isnan(v), np.inf, v), q, method="higher")
 
 
+def _s(x) -> str:
+    """A time in seconds, or never."""
+    return _f(x) + ("" if _f(x) in ("never", "–") else " s")
+
+
 def _f(x, pattern="{:.2f}") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "never" if isinstance(x, float) and x > 0 else "–"
@@ -354,7 +359,9 @@ def targets_section(env, mc_stats: dict) -> list[str]:
         m = mc_stats[BEST]
         rows += [("Monte Carlo: failures", "none", f"{m['failures']} of {m['cases']}", m["failures"] == 0),
                  ("Monte Carlo: p99 turn settling / nominal", f"≤ {t['mc_p99_over_nominal']:.1f}",
-                  f"{_f(m['p99'] / m['nominal'])} ({_f(m['p99'])} s / {_f(m['nominal'])} s)",
+                  (f"{_f(m['p99'] / m['nominal'])} ({_f(m['p99'])} s / {_f(m['nominal'])} s)" if math.isfinite(m["p99"])
+                   else f"never: {m['failures'] / m['cases']:.1%} of the cases fail; over those that settle "
+                        f"{m['p99_settled'] / m['nominal']:.2f} ({m['p99_settled']:.2f} s / {m['nominal']:.2f} s)"),
                   m["p99"] / m["nominal"] <= t["mc_p99_over_nominal"])]
     lines = ["### The best configuration against its targets", "",
              f"{CONTROLLERS[BEST]} (`ssp/scenario3_planned.json` and the campaigns' `-smc-ca-planned` files):", "",
@@ -411,7 +418,21 @@ def limits_section(env, out: Path) -> list[str]:
                       f"{r['A_d'].median():.2f}) and periods {f['T_d'].min():.1f}-{f['T_d'].max():.1f} s (median "
                       f"{f['T_d'].median():.1f}): the same ripple, now wider than the 1° band (steady peak to peak "
                       f"{f['turn.steady_p2p_deg'].median():.2f}° median in them), mostly where the plant's authority "
-                      f"is low (N_uud scale median {f['N_uud_scale'].median():.2f}).", ""]
+                      f"is low (N_uud scale median {f['N_uud_scale'].median():.2f}). Every SMC-CA variant fails "
+                      "the same cases: the ripple is the SMC's, whatever reference it tracks.", ""]
+        from scipy.stats import spearmanr
+        over = r["turn.overshoot_pct"].to_numpy(dtype=float)
+        ok = np.isfinite(over)
+        rho = spearmanr(r.loc[ok, "m33_scale"], over[ok]).statistic
+        heavy = r["m33_scale"] > 1.15
+        lines += [f"- **A heavier vehicle than its model.** The turn's overshoot has a p99 of "
+                  f"{percentile(over, 99):.1f} % (median {np.nanmedian(over):.2f} %); its rank correlation with "
+                  f"m33's scale is {rho:+.2f}, and with m33 more than 15 % over the model the median overshoot is "
+                  f"{np.nanmedian(over[heavy]):.1f} % against {np.nanmedian(over[~heavy]):.1f} % otherwise. The path "
+                  "asks for 90 % of the nominal authority: a hull that needs more moment for the same "
+                  "acceleration cannot follow it and overshoots at the stop (tests/test_robustness.py pins this "
+                  "down at ±25 % of m33). A margin that covers the box's m33 error, k_a ≤ 1/1.3, would cost about "
+                  "8 % of the turn time everywhere.", ""]
     return lines
 
 
@@ -447,7 +468,9 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         turn = r["turn.settling_1deg_s"].to_numpy(dtype=float)
         q = percentile(turn, [50, 95, 99, 100])
         first = percentile(r["first.settling_1deg_s"], 99)
-        stats[c] = {"failures": int(fail.sum()), "cases": len(r), "p99": float(q[2]), "nominal": nominal[c].turn_s}
+        settled = turn[np.isfinite(turn)]
+        stats[c] = {"failures": int(fail.sum()), "cases": len(r), "p99": float(q[2]), "nominal": nominal[c].turn_s,
+                    "p99_settled": float(percentile(settled, 99)) if len(settled) else math.inf}
         lines.append(f"| {CONTROLLERS[c]} | {int(fail.sum())} of {len(r)} | {_f(nominal[c].turn_s)} | "
                      + " / ".join(_f(float(x)) for x in q) + f" | {_f(float(q[2]) / nominal[c].turn_s)} | {_f(float(first))} | "
                      f"{_f(float(percentile(r['turn.overshoot_pct'], 99)), '{:.1f}')} | "
@@ -465,6 +488,7 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         ax.set(xlabel=label, ylabel="cases")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6)
+    fig.tight_layout()
     lines += save(fig, "uncertainty_histograms", "Monte Carlo histograms")
     # failure maps over the disturbance (the factors the failures sit in) and the rudder's authority
     fig, axes = plt.subplots(2, len(loaded), figsize=(3.2 * len(loaded), 5.6), squeeze=False)
@@ -477,6 +501,7 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
             ax.set(xlabel="A_d (N·m)", ylabel=y, title=f"{CONTROLLERS[c]}: {int(bad.sum())} fail" if row == 0 else None)
             ax.title.set_fontsize(8)
     axes[0][0].legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
     lines += ["Where the cases fail (red), over the disturbance's amplitude and period and the rudder's "
               "effectiveness:", ""]
     lines += save(fig, "uncertainty_failures", "Monte Carlo failure maps")
@@ -529,8 +554,8 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
                   "(`auv_study.robustness.smc_guarantee`, r_max = 0.4 rad/s, a_max = τmax / m33 of the plant).", "",
                   f"For SMC-CA the guarantee is met in {int(met.sum())} of {len(r)} cases and violated in "
                   f"{int((~met).sum())} (largest |Δ| / K = {g.max():.2f}). Turn settling p99: "
-                  f"{_f(float(percentile(turn[met], 99))) if met.any() else '–'} s "
-                  f"where met, {_f(float(percentile(turn[~met], 99))) if (~met).any() else '–'} s "
+                  f"{_s(float(percentile(turn[met], 99))) if met.any() else '–'} "
+                  f"where met, {_s(float(percentile(turn[~met], 99))) if (~met).any() else '–'} "
                   f"where violated; failures {int(failed(r)[met].sum())} and {int(failed(r)[~met].sum())}.", "",
                   f"What the guarantee gives is reaching the boundary layer, |s| ≤ φ, and there |e| may be as large as "
                   f"φ / λ = {layer_deg:.1f}°: the 1° band lies inside it, so a met guarantee does not promise settling, "

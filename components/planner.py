@@ -14,7 +14,6 @@ the nominal actuators' lag, so that the moment arrives when the path needs it.
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass, field
 
 from .physics import VehicleModel, clip, require_positive, require_range
