@@ -195,6 +195,8 @@ def write(out: Path, doc: Path = ROOT / "docs" / "robustness.md", figures: Path 
         return [f"![{alt}]({rel}/{stem}.png)", ""]
 
     env = envelope_table(out)
+    import shutil
+    shutil.copyfile(out / "bounds.csv", figures / "bounds.csv")  # the bound of every cell, kept with the page
     speeds, steps, step_time = envelope_grid()
     present = [c for c in CONTROLLERS if (env["controller"] == c).any()]
     mc_stats: dict = {}
@@ -240,7 +242,7 @@ def envelope_section(env, present, speeds, steps, step_time, save, plt) -> list[
     lines = ["## The speed envelope", "",
              f"Every controller turns from rest by each step at each constant speed (the step at t = {step_time:g} s, "
              "with the scenarios' disturbance, 1 N·m with an 8 s period), 60 s per run; the bound of each cell is "
-             "the optimal control problem above with that disturbance (`runs/robustness/bounds.csv`). "
+             "the optimal control problem above with that disturbance ([robustness/bounds.csv](robustness/bounds.csv)). "
              "`ssp/campaigns/envelope-<controller>.json`, 48 cases each. × marks a cell that never settled "
              "within the run.", ""]
     lines += _heatmaps(env, present, speeds, steps, "ratio", "settling time / bound (× never settled)", save, plt,
