@@ -262,6 +262,7 @@ class Reference(AuvSlave):
         param("zeta", _REFMODEL.zeta, "1", "Reference model relative damping", **GT0),
         param("rate_max", _REFMODEL.rate_max, "rad/s", "Reference model yaw-rate limit", **GT0),
         param("accel_max", _REFMODEL.accel_max, "rad/s2", "Reference model yaw-acceleration limit", **GT0),
+        param("psi0", _REF.psi0, "rad", "Where a reference model starts: the vehicle's initial heading (the plant's psi0)"),
         param("reference_model", _REF.reference_model, None,
               f"{' or '.join(map(repr, REFERENCE_MODELS))}: the third-order filter, or the fastest turn of the "
               "nominal model at the predicted speed, planned at each new target (with the margins below)"),
@@ -289,8 +290,8 @@ class Reference(AuvSlave):
             heading_table_deg=self.heading_table_deg, speed_table=self.speed_table,
             heading_interpolation=self.heading_interpolation, speed_interpolation=self.speed_interpolation,
             use_reference_model=bool(self.use_reference_model), reference_model=self.reference_model,
-            model=model, planner=planner))
-        self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = ref.at(0.0)
+            psi0=self.psi0, model=model, planner=planner))
+        self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = ref.initial()
         return ref
 
     def step(self, t: float, h: float) -> None:

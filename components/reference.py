@@ -146,6 +146,7 @@ class ReferenceParameters:
     speed_interpolation: str = "previous"
     use_reference_model: bool = False
     reference_model: str = "filter"
+    psi0: float = 0.0  # rad, where a reference model starts: the vehicle's initial heading
     model: ReferenceModelParameters | None = None
     planner: PlannerParameters | None = None
 
@@ -164,13 +165,17 @@ class ReferenceGenerator:
             raise ParameterError("speed_table", p.speed_table, "speeds >= 0 m/s")
         if p.reference_model not in REFERENCE_MODELS:
             raise ParameterError("reference_model", p.reference_model, f"one of {list(REFERENCE_MODELS)}")
-        psi0 = self.heading(0.0)[0]
+        psi0 = p.psi0
         if not p.use_reference_model:
             self.filter = None
         elif p.reference_model == "filter":
             self.filter = ReferenceModel(p.model or ReferenceModelParameters(), psi0)
         else:
             self.filter = PlannedReference(p.planner or PlannerParameters(), psi0, self.speed(0.0)[0])
+
+    def initial(self) -> tuple[float, float, float, float]:
+        """The outputs at the start: a reference model starts at rest on psi0, the vehicle's heading."""
+        return (self.p.psi0, 0.0, 0.0, self.speed(0.0)[0]) if self.filter is not None else self.at(0.0)
 
     def at(self, t: float) -> tuple[float, float, float, float]:
         """Reference at time t without the filter (the filter is stateful: use ``step``)."""

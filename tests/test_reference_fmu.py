@@ -68,7 +68,7 @@ def test_unlimited_reference_model_is_the_linear_third_order_filter(reference):
     # zeta = 1 is 1 - e^{-wn t} (1 + wn t + (wn t)^2 / 2).
     wn, step = 0.8, math.radians(10)
     ref = reference(heading_table_deg="0 10", use_reference_model=True, wn=wn, zeta=1.0,
-                    rate_max=100.0, accel_max=100.0)
+                    rate_max=100.0, accel_max=100.0, psi0=math.radians(10))
     ref_start = FmuUnderTest(fmu_path("Reference"), heading_table_deg="0 0; 0.001 10",
                              use_reference_model=True, wn=wn, rate_max=100.0, accel_max=100.0)
     ref_start.initialize()
@@ -77,12 +77,22 @@ def test_unlimited_reference_model_is_the_linear_third_order_filter(reference):
     for row in rows[99::100]:
         x = wn * row["t"]
         assert row["psi_d"] == pytest.approx(step * (1 - math.exp(-x) * (1 + x + x * x / 2)), abs=2e-4)
-    # A table that starts at its target needs no manoeuvre at all.
+    # A vehicle that starts on the table's target needs no manoeuvre at all.
     assert ref.run(1.0, 0.01, OUTS)[-1]["psi_d"] == pytest.approx(step)
 
 
 def test_reference_model_turns_the_short_way_round(reference):
-    ref = reference(heading_table_deg="0 170; 1 -170", use_reference_model=True)
+    ref = reference(heading_table_deg="0 170; 1 -170", use_reference_model=True, psi0=math.radians(170))
     rows = ref.run(60.0, 0.01, OUTS)
     assert all(r["psi_d_dot"] >= -1e-12 for r in rows)  # 170 -> 190 (= -170): increasing only
     assert math.degrees(rows[-1]["psi_d"]) == pytest.approx(190.0, abs=0.01)
+
+
+@pytest.mark.parametrize("model", ["filter", "planned"])
+def test_a_reference_model_starts_on_the_vehicles_heading_not_on_the_table(reference, model):
+    ref = reference(heading_table_deg="0 30", use_reference_model=True, reference_model=model, psi0=math.radians(-5))
+    assert math.degrees(ref.get("psi_d")) == pytest.approx(-5.0)  # after initialization, before any step
+    rows = ref.run(40.0, 0.01, OUTS)
+    assert math.degrees(rows[0]["psi_d"]) == pytest.approx(-5.0, abs=0.1)
+    assert math.degrees(rows[-1]["psi_d"]) == pytest.approx(30.0, abs=1e-3)
+    assert max(abs(r["psi_d_dot"]) for r in rows) > 0.05  # it manoeuvred from -5 to 30
