@@ -260,3 +260,19 @@ def test_ctrl_c_stops_the_campaign_cleanly_with_the_rows_so_far_on_disk(tmp_path
     assert "Traceback" not in stderr and "interrupted" in stderr
     rows = campaigns.read_rows(out)
     assert 0 < len(rows) < 40 and (rows["status"] == "ok").all()
+
+
+def test_resume_after_the_file_changed_keeps_only_the_current_cases(tmp_path):
+    path = write_campaign(tmp_path, factors={"U": {"values": [0.3, 0.6]}}, set={"plant.U0": "U"},
+                          design={"type": "grid"})
+    out = tmp_path / "out"
+    campaigns.run(campaigns.load(path), out, workers=1, progress=False, announce=lambda t: None)
+    # the same two cases, one of them changed: U = 0.6 becomes 0.7
+    path = write_campaign(tmp_path, factors={"U": {"values": [0.3, 0.7]}}, set={"plant.U0": "U"},
+                          design={"type": "grid"})
+    said = []
+    summary = campaigns.run(campaigns.load(path), out, workers=1, resume=True, progress=False, announce=said.append)
+    assert summary["ran"] == 1 and any("1 rows" in s and "superseded" in s for s in said)
+    rows = campaigns.read_rows(out)
+    assert sorted(rows["U"]) == [0.3, 0.7] and len(pd.read_parquet(out / "results.parquet")) == 2
+    assert list(pd.read_parquet(out / "superseded.parquet")["U"]) == [0.6]

@@ -24,11 +24,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 
 from . import metrics as metric_kinds
 
 FLUSH_ROWS, FLUSH_SECONDS = 16, 2.0
 RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json", "logs"
+SUPERSEDED = "superseded.parquet"
 STATUSES = ("ok", "fault", "timeout", "crashed")
 # Test-only fault injection (tests/test_campaigns.py): abort the worker process inside a case.
 ABORT_CASE = "ORCHESTRATOR_TEST_ABORT_CASE"            # "<index>": every attempt
@@ -114,7 +116,7 @@ def versions() -> dict:
     return out
 
 
-def read_rows(out_dir: Path):
+def _all_rows(out_dir: Path):
     """Every row written so far (results.parquet and the parts), the last one of each case kept."""
     import pandas as pd
     files = []
@@ -128,6 +130,22 @@ def read_rows(out_dir: Path):
     rows = pd.concat(frames, ignore_index=True)
     rows = rows.sort_values(["finished"], kind="stable").drop_duplicates("case", keep="last")
     return rows.sort_values("index").reset_index(drop=True)
+
+
+def _current(out_dir: Path, rows):
+    """Which rows belong to the campaign's current cases (campaign.json's keys): a case whose file,
+    FMUs or parameters changed has a new key, and its earlier row is superseded."""
+    try:
+        keys = set(json.loads((out_dir / CAMPAIGN_JSON).read_text())["case_keys"])
+    except (OSError, ValueError, KeyError):
+        return np.ones(len(rows), dtype=bool)
+    return rows["case"].isin(keys).to_numpy() if len(rows) else np.ones(0, dtype=bool)
+
+
+def read_rows(out_dir: Path):
+    """The rows of the campaign's current cases, the last one of each (results.parquet and the parts)."""
+    rows = _all_rows(out_dir)
+    return rows[_current(out_dir, rows)].reset_index(drop=True) if len(rows) else rows
 
 
 class _Writer:
@@ -158,8 +176,18 @@ class _Writer:
 
 
 def fold(out_dir: Path) -> int:
-    """Fold the parts into results.parquet (atomically) and remove them; returns the rows."""
-    rows = read_rows(out_dir)
+    """Fold the parts into results.parquet (atomically) and remove them; rows of earlier versions of
+    changed cases go to superseded.parquet. Returns the current rows."""
+    import pandas as pd
+    rows = _all_rows(out_dir)
+    current = _current(out_dir, rows)
+    if len(rows) and not current.all():
+        old = out_dir / SUPERSEDED
+        stale = pd.concat([pd.read_parquet(old), rows[~current]] if old.is_file() else [rows[~current]],
+                          ignore_index=True).drop_duplicates("case", keep="last")
+        stale.to_parquet(out_dir / (SUPERSEDED + ".tmp"), index=False)
+        os.replace(out_dir / (SUPERSEDED + ".tmp"), old)
+    rows = rows[current]
     if len(rows):
         staged = out_dir / (RESULTS + ".tmp")
         rows.to_parquet(staged, index=False)
@@ -194,8 +222,13 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
         raise CampaignError(f"{out_dir} is not a directory")
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / LOGS).mkdir(exist_ok=True)
-    existing = read_rows(out_dir)
+    existing = _all_rows(out_dir)
     done = set(existing.loc[existing["status"] == "ok", "case"]) if len(existing) else set()
+    keys = {c.key for c in campaign.cases}
+    changed = int((~existing["case"].isin(keys)).sum()) if len(existing) else 0
+    if changed:
+        announce(f"{campaign.name}: {changed} rows of cases whose file, FMUs or parameters changed are "
+                 f"superseded (kept in {SUPERSEDED})")
     run_number = int(existing["run"].max()) + 1 if len(existing) else 1
     todo = [c for c in campaign.cases if c.key not in done]
     record = {**campaign.resolved(), "versions": versions(), "case_keys": [c.key for c in campaign.cases],
