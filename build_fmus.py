@@ -34,7 +34,8 @@ def components_dir() -> Path:
 
 
 def source_files(src: Path) -> list[Path]:
-    return sorted(p for p in src.glob("*.py")) + sorted((src / "native").glob("*.c"))
+    native = src / "native"
+    return sorted(src.glob("*.py")) + sorted([*native.glob("*.c"), *native.glob("*.h")])
 
 
 def source_digest(src: Path | None = None) -> str:

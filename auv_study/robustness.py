@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -116,14 +117,20 @@ class Nominal:
     overshoot_pct: float
 
 
+def nominal_system(controller: str) -> Path:
+    """The system file the controller's Monte Carlo varies (its campaign file names it)."""
+    import json
+    path = campaign_file("uncertainty", controller)
+    return (path.parent / json.loads(path.read_text())["system"]).resolve()
+
+
+@lru_cache(maxsize=None)
 def nominal_case(controller: str) -> Nominal:
     """The controller on scenario 3 with the nominal plant (the Monte Carlo's reference point)."""
     import orchestrator
     from .metrics import result_metrics
     from .paper import WINDOWS
-    variant = {"smc-ca": "", "smc-rudder": "_rudder", "pid-ca": "_pid", "smc-ca-refmodel": "_refmodel",
-               "smc-ca-planned": "_planned"}[controller]
-    result = orchestrator.simulate(ROOT / "ssp" / f"scenario3{variant}.json", output=None, build=False)
+    result = orchestrator.simulate(nominal_system(controller), output=None, build=False)
     first, turn = (0.0, WINDOWS["scenario3"][0]), WINDOWS["scenario3"]
     m1, m2 = result_metrics(result, first), result_metrics(result, turn)
     return Nominal(m1.settling_1deg_s, m2.settling_1deg_s, m2.overshoot_pct)
@@ -331,22 +338,19 @@ def envelope_claims(env, present, speeds) -> list[str]:
 
 def targets_section(env, mc_stats: dict) -> list[str]:
     """Issue 13's targets for the best configuration beside what the campaigns measured."""
-    import orchestrator
     from .bound import minimum_settling_time
-    from .metrics import result_metrics
     from .paper import S3_SPEED, S3_TURN_RAD, WINDOWS
     t = TARGETS
     bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True, disturbance_time0=WINDOWS["scenario3"][0])
-    s3 = result_metrics(orchestrator.simulate(ROOT / "ssp" / "scenario3_planned.json", output=None, build=False),
-                        WINDOWS["scenario3"])
+    s3 = nominal_case(BEST)
     part = env[env["controller"] == BEST]
     ratio = part["ratio"].to_numpy(dtype=float)
     ratio = np.where(np.isfinite(ratio), ratio, np.inf)
     over = part["step.overshoot_pct"].to_numpy(dtype=float)
     worst = part.iloc[int(np.argmax(ratio))]
     rows = [("scenario 3: settling / bound", f"≤ {t['s3_ratio']:.2f}",
-             f"{s3.settling_1deg_s / bound.time_s:.3f} ({s3.settling_1deg_s:.2f} s / {bound.time_s:.2f} s)",
-             s3.settling_1deg_s / bound.time_s <= t["s3_ratio"]),
+             f"{s3.turn_s / bound.time_s:.3f} ({s3.turn_s:.2f} s / {bound.time_s:.2f} s)",
+             s3.turn_s / bound.time_s <= t["s3_ratio"]),
             ("scenario 3: overshoot", f"≤ {t['s3_overshoot_pct']:g} %", f"{s3.overshoot_pct:.2f} %",
              s3.overshoot_pct <= t["s3_overshoot_pct"]),
             ("envelope: median settling / bound", f"≤ {t['envelope_median_ratio']:.2f}", f"{np.median(ratio):.3f}",
@@ -366,7 +370,7 @@ def targets_section(env, mc_stats: dict) -> list[str]:
                         f"{m['p99_settled'] / m['nominal']:.2f} ({m['p99_settled']:.2f} s / {m['nominal']:.2f} s)"),
                   m["p99"] / m["nominal"] <= t["mc_p99_over_nominal"])]
     lines = ["### The best configuration against its targets", "",
-             f"{CONTROLLERS[BEST]} (`ssp/scenario3_planned.json` and the campaigns' `-smc-ca-planned` files):", "",
+             f"{CONTROLLERS[BEST]} (`ssp/{nominal_system(BEST).name}` and the campaigns' `-{BEST}` files):", "",
              "| target | wanted | measured | met |", "| --- | --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
     return lines + ["", "Why the misses are misses is in the sections below (\"What limits it\").", ""]

@@ -38,8 +38,7 @@ class PlannerParameters:
 PLAN_STEP = 0.01  # s, the path's table step
 
 
-def turn(distance: float, switch: float, moment: float, slew: float, m: VehicleModel, U: float,
-         record: bool = False):
+def turn(switch: float, moment: float, slew: float, m: VehicleModel, U: float, record: bool = False):
     """Run the bang-bang turn on the nominal model, braking from ``switch`` (s): the heading covered
     when the rate dies, and the (t, psi, r, accel) rows when ``record``."""
     t, x, r, tau, releasing = 0.0, 0.0, 0.0, 0.0, False
@@ -89,14 +88,14 @@ def plan(distance: float, p: PlannerParameters, U: float):
     if moment <= 0.0 or slew <= 0.0 or d == 0.0:
         return [(0.0, 0.0, 0.0, 0.0)]
     lo, hi = 0.0, 1.0
-    while turn(d, hi, moment, slew, m, U)[0] < d:  # a switch time that goes too far
+    while turn(hi, moment, slew, m, U)[0] < d:  # a switch time that goes too far
         lo, hi = hi, 2.0 * hi
         if hi > 1e4:
             break
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if turn(d, mid, moment, slew, m, U)[0] < d else (lo, mid)
-    x, rows = turn(d, lo, moment, slew, m, U, record=True)
+        lo, hi = (mid, hi) if turn(mid, moment, slew, m, U)[0] < d else (lo, mid)
+    x, rows = turn(lo, moment, slew, m, U, record=True)
     scale = d / x if x > 0 else 1.0  # the last millimetre of the bisection, spread over the path
     return [(t, psi * scale, r * scale, a * scale) for t, psi, r, a in rows]
 

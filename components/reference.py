@@ -91,7 +91,8 @@ class ReferenceModel:
         self.p = params
         self.x = [psi0, 0.0, 0.0]  # psi_d, psi_d_dot, psi_d_ddot
 
-    def step(self, h: float, target: float) -> tuple[float, float, float]:
+    def step(self, t: float, h: float, target: float, U_cmd: float) -> tuple[float, float, float]:
+        """Advance from t by h towards ``target`` (the filter's limits do not follow the speed)."""
         p = self.p
         n = max(1, math.ceil(h / p.h_max - 1e-9))
         dt = h / n
@@ -188,9 +189,5 @@ class ReferenceGenerator:
             return self.at(t + h)
         target = self.heading(t + h)[0]
         U_cmd = self.speed(t + h)[0]
-        if isinstance(self.filter, PlannedReference):
-            psi_d, rate, accel = self.filter.step(t, h, target, U_cmd)
-        else:
-            psi_d, rate, accel = self.filter.step(h, target)
-        return psi_d, rate, accel, U_cmd
+        return (*self.filter.step(t, h, target, U_cmd), U_cmd)
 

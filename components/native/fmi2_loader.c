@@ -19,6 +19,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "percent_escape.h"
 
 #ifndef IMPLEMENTATION
 #define IMPLEMENTATION "fmi2_python.so"
@@ -37,17 +38,9 @@ static void report(const fmi2CallbackFunctions *f, fmi2String name, const char *
 {
     if (!f || !f->logger)
         return;
-    /* the text as the format, '%' doubled: the same in hosts that format and hosts that do not */
-    size_t len = strlen(text);
-    char *escaped = malloc(2 * len + 1), *out = escaped;
+    char *escaped = percent_escaped(text);
     if (!escaped)
         return;
-    for (const char *in = text; *in; in++) {
-        if (*in == '%')
-            *out++ = '%';
-        *out++ = *in;
-    }
-    *out = '\0';
     f->logger(f->componentEnvironment, name, fmi2Error, "logStatusError", escaped);
     free(escaped);
 }

@@ -27,6 +27,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "percent_escape.h"
 
 #define EXPORT __attribute__((visibility("default")))
 
@@ -140,16 +141,9 @@ static void host_log(Instance *inst, fmi2Status status, const char *category, co
 {
     if (!inst->cb.logger)
         return;
-    size_t len = strlen(text);
-    char *escaped = malloc(2 * len + 1), *out = escaped;
+    char *escaped = percent_escaped(text);
     if (!escaped)
         return;
-    for (const char *in = text; *in; in++) {
-        if (*in == '%')
-            *out++ = '%';
-        *out++ = *in;
-    }
-    *out = '\0';
     inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, category, escaped);
     free(escaped);
 }
