@@ -513,9 +513,11 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
     lines += save(fig, "uncertainty_failures", "Monte Carlo failure maps")
     # sensitivity
     lines += ["### What drives the worst cases", "",
-              "Total Sobol' indices S_T of the turn's settling time (SALib, 95 % bootstrap intervals in the csv beside "
-              "the figures; a case that never settles counts at the longest settling time observed), and Spearman's "
-              "rank correlation with the factor:", ""]
+              "Total Sobol' indices S_T of the turn's settling time (SALib, ± the 95 % bootstrap half-width; S1 too "
+              "in the csv files beside the figures; a case that never settles counts at the longest settling time "
+              "observed), and Spearman's rank correlation with the factor. The metric is bimodal (settled, or "
+              "never), so 128 base points leave wide intervals: the ranking, three factors well above the rest, "
+              "is firmer than the values.", ""]
     fig, ax = plt.subplots(figsize=(8.5, 3.0))
     width = 0.8 / len(loaded)
     table_rows = []
@@ -530,7 +532,7 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         ax.bar(np.arange(len(factors)) + k * width, st, width, label=CONTROLLERS[c])
         ranked = sorted(factors, key=lambda f: -s["indices"][f]["ST"])
         table_rows.append(f"| {CONTROLLERS[c]} | " + ", ".join(
-            f"{f} {s['indices'][f]['ST']:.2f} (ρ {rho[f]:+.2f})" for f in ranked[:4]) +
+            f"{f} {s['indices'][f]['ST']:.2f} ± {s['indices'][f]['ST_conf']:.2f} (ρ {rho[f]:+.2f})" for f in ranked[:4]) +
             (f" | {s['replaced']} |"))
         with (figures / f"sobol_{c}.csv").open("w") as fcsv:
             fcsv.write("factor,S1,S1_conf,ST,ST_conf,spearman\n")
