@@ -18,10 +18,13 @@ def cmd_metrics(args) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID
+    if not (args.hold >= 0 and args.hold < float("inf")):
+        print(f"error: --hold {args.hold}: valid is a time >= 0 s", file=sys.stderr)
+        return EXIT_INVALID
     results = []
     for path in args.files:
         try:
-            results.append(run_metrics(Path(path), window))
+            results.append(run_metrics(Path(path), window, args.hold))
         except KeyError as err:
             print(f"error: {path}: the log has no channel or variable {err} that the metrics need "
                   f"(a heading-loop run logs /plant, /reference, /allocator)", file=sys.stderr)
@@ -129,6 +132,9 @@ def parser() -> argparse.ArgumentParser:
     met = sub.add_parser("metrics", help="settling time, overshoot, IAE, effort, saturation ... of runs")
     met.add_argument("files", nargs="+", metavar="RUN.mcap")
     met.add_argument("--window", metavar="A:B", help="time window in s (default: the whole run)")
+    met.add_argument("--hold", type=float, default=5.0, metavar="S",
+                     help="a settling counts only if the heading then stays in its band for S s and to the "
+                          "window's end (default 5)")
     met.add_argument("--json", action="store_true")
     met.set_defaults(func=cmd_metrics)
 

@@ -2,8 +2,13 @@
 pyproject.toml): ``{"name": "turn", "kind": "auv.heading_step", "after": 30, "before": 80}`` gives
 the columns ``turn.settling_1deg_s``, ``turn.overshoot_pct``, ... (every field of
 ``auv_study.metrics.Metrics`` that is a number), or one column with ``"field": "settling_1deg_s"``.
+``"hold"`` (s, default 5) is how long the heading must stay in its band after entering it for the
+settling to count.
 """
 from __future__ import annotations
+
+from orchestrator.analysis import DEFAULT_HOLD_S
+from orchestrator.campaigns.metrics import quantity
 
 from .metrics import Metrics, result_metrics
 
@@ -19,7 +24,7 @@ class HeadingStep:
 
     def compute(self, result, spec: dict):
         window = (spec.get("after", float(result.time[0])), spec.get("before", float(result.time[-1])))
-        m = result_metrics(result, window)
+        m = result_metrics(result, window, quantity(spec.get("hold", DEFAULT_HOLD_S), "hold"))
         if "field" in spec:
             return getattr(m, spec["field"])
         return {f: float(getattr(m, f)) for f in NUMBER_FIELDS}

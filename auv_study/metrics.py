@@ -14,11 +14,12 @@ import numpy as np
 
 from components.physics import VehicleModel, ssa
 from components.plant import PlantParameters
-from orchestrator.analysis import (error_integrals, fraction, integral, overshoot, rise_time,
-                                   settling_time, total_variation)
+from orchestrator.analysis import (DEFAULT_HOLD_S, error_integrals, fraction, holds_band, integral, overshoot,
+                                   ripple, rise_time, settling_time, total_variation)
 
 DEG = 180.0 / math.pi
 SATURATION_FRACTION = 0.98  # |u| >= 98 % of the limit counts as saturated
+BAND_DEG = 1.0              # the heading band of the settling time and of holding the heading
 _NOMINAL, _PLANT = VehicleModel(), PlantParameters()
 
 
@@ -37,6 +38,8 @@ class Metrics:
     ITAE: float
     steady_mean_deg: float
     steady_p2p_deg: float
+    band_held: float          # 1.0: in +-1 deg to the end for at least max(hold, T_d) s, so that a whole
+                              # disturbance period shows the ripple inside the band; else 0.0
     effort_tau2: float
     effort_rudder: float
     effort_bow: float
@@ -83,8 +86,11 @@ def bow_share(t, rudder_moment, bow_moment, mask) -> float:
     return bow / (bow + rud) if bow + rud > 0 else math.nan
 
 
-def compute(data: dict, meta: dict, window: tuple[float, float] | None = None) -> Metrics:
-    """All metrics of one run over ``window`` (s), from its channels and metadata."""
+def compute(data: dict, meta: dict, window: tuple[float, float] | None = None,
+            hold: float = DEFAULT_HOLD_S) -> Metrics:
+    """All metrics of one run over ``window`` (s), from its channels and metadata. A settling time
+    counts only if the heading then stays in its band for ``hold`` s and to the window's end; the
+    steady ripple is the error's peak to peak over the window's last two disturbance periods."""
     plant, ref, alloc = data["/plant"], data["/reference"], data["/allocator"]
     t = np.asarray(plant["t"])
     a, b = window or (float(t[0]), float(t[-1]))
@@ -114,14 +120,19 @@ def compute(data: dict, meta: dict, window: tuple[float, float] | None = None) -
     tau_c = np.asarray(alloc["tau_c"])[w]
     speed_change = speed_change_time(ref["t"], ref["U_cmd"])
     ints = error_integrals(tw, e)
+    band = math.radians(BAND_DEG)
+    settling_1deg = settling_time(tw, psi, final, band, hold)
+    ripple_deg = float(np.ptp(e[steady]) * DEG)
     return Metrics(
         name=meta.get("run", {}).get("name", ""), controller=controller_label(meta), window=(a, b),
         step_deg=step * DEG,
-        settling_1deg_s=settling_time(tw, psi, final, math.radians(1.0)),
-        settling_2pct_s=settling_time(tw, psi, final, 0.02 * abs(step)) if step else math.nan,
+        settling_1deg_s=settling_1deg,
+        settling_2pct_s=settling_time(tw, psi, final, 0.02 * abs(step), hold) if step else math.nan,
         overshoot_pct=overshoot(psi, initial, final), rise_time_s=rise_time(tw, psi, initial, final) if step else math.nan,
         IAE=ints["IAE"], ISE=ints["ISE"], ITAE=ints["ITAE"],
-        steady_mean_deg=float(np.mean(e[steady]) * DEG), steady_p2p_deg=float(np.ptp(e[steady]) * DEG),
+        steady_mean_deg=float(np.mean(e[steady]) * DEG), steady_p2p_deg=ripple_deg,
+        band_held=float(holds_band(settling_time(tw, psi, final, band, max(hold, period)),
+                                       ripple(tw, e, period) * DEG, BAND_DEG)),
         effort_tau2=integral(tw, np.asarray(plant["tau_act"])[w] ** 2),
         effort_rudder=integral(tw, (delta / delta_max) ** 2), effort_bow=integral(tw, (u_bow / bow_max) ** 2),
         tv_rudder=total_variation(delta_cmd, delta_max), tv_bow=total_variation(bow_cmd, bow_max),
@@ -152,9 +163,9 @@ def _is_number(text: str) -> bool:
         return False
 
 
-def run_metrics(path: Path, window: tuple[float, float] | None = None) -> Metrics:
+def run_metrics(path: Path, window: tuple[float, float] | None = None, hold: float = DEFAULT_HOLD_S) -> Metrics:
     from orchestrator.records.logs import metadata, read_channels
-    return compute(read_channels(path), metadata(path), window)
+    return compute(read_channels(path), metadata(path), window, hold)
 
 
 def result_channels(result) -> tuple[dict, dict]:
@@ -170,8 +181,8 @@ def result_channels(result) -> tuple[dict, dict]:
     return data, meta
 
 
-def result_metrics(result, window: tuple[float, float] | None = None) -> Metrics:
-    return compute(*result_channels(result), window)
+def result_metrics(result, window: tuple[float, float] | None = None, hold: float = DEFAULT_HOLD_S) -> Metrics:
+    return compute(*result_channels(result), window, hold)
 
 
 def parse_window(text: str) -> tuple[float, float]:
@@ -189,6 +200,7 @@ ROWS = [  # (field, heading, format)
     ("overshoot_pct", "overshoot (%)", "{:.1f}"), ("rise_time_s", "rise 10-90 % (s)", "{:.2f}"),
     ("IAE", "IAE (rad·s)", "{:.3f}"), ("ISE", "ISE (rad²·s)", "{:.4f}"), ("ITAE", "ITAE (rad·s²)", "{:.2f}"),
     ("steady_mean_deg", "steady mean e (°)", "{:+.3f}"), ("steady_p2p_deg", "steady ripple p-p (°)", "{:.2f}"),
+    ("band_held", "holds ±1° for a disturbance period (1 yes, 0 no)", "{:.0f}"),
     ("effort_tau2", "∫τ² (N²m²s)", "{:.1f}"), ("tv_rudder", "TV rudder cmd (×δmax)", "{:.1f}"),
     ("tv_bow", "TV bow cmd (×max)", "{:.1f}"), ("sat_rudder", "rudder saturated", "{:.0%}"),
     ("sat_bow", "bow saturated", "{:.0%}"), ("both_saturated", "both saturated", "{:.1%}"),
@@ -205,7 +217,7 @@ def fmt(value, pattern: str) -> str:
 
 
 STEP_RESPONSE = {"settling_1deg_s", "settling_2pct_s", "overshoot_pct", "rise_time_s",
-                 "steady_mean_deg", "steady_p2p_deg"}
+                 "steady_mean_deg", "steady_p2p_deg", "band_held"}
 
 
 def table(metrics: list[Metrics], step_response: bool = True) -> str:

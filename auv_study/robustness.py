@@ -104,10 +104,11 @@ def envelope_table(out: Path):
 
 
 def failed(r):
-    """Boolean per Monte Carlo row: a step never settled, the heading ended off, or not ok."""
-    never = ~np.isfinite(r["first.settling_1deg_s"]) | ~np.isfinite(r["turn.settling_1deg_s"])
+    """Boolean per Monte Carlo row: a step did not hold the band (never settled with the 5 s hold,
+    or a steady ripple wider than the band's 2°), the heading ended off, or the run was not ok."""
+    held = (r["first.band_held"] == 1.0) & (r["turn.band_held"] == 1.0)
     off = np.abs(r["turn.steady_mean_deg"]) > DIVERGED_DEG
-    return (r["status"] != "ok") | never | off
+    return (r["status"] != "ok") | ~held | off
 
 
 @dataclass

@@ -1,6 +1,6 @@
-"""Metrics of signals as arrays, for any model: integrals, settling, overshoot, rise time, total
-variation, time fractions. Plain functions, tested on signals with known answers; the campaign
-metrics and the vehicle study build on them."""
+"""Metrics of signals as arrays, for any model: integrals, settling (with a hold), steady ripple,
+overshoot, rise time, total variation, time fractions. Plain functions, tested on signals with known
+answers; the campaign metrics and the vehicle study build on them."""
 from __future__ import annotations
 
 import math
@@ -14,19 +14,49 @@ def integral(t, y) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
 
 
-def settling_time(t, y, final: float, band: float) -> float:
-    """Smallest T (from t[0]) with |y - final| <= band for all later samples; inf if never."""
-    t, y = np.asarray(t), np.asarray(y)
-    outside = np.nonzero(np.abs(y - final) > band)[0]
-    if len(outside) == 0:
-        return 0.0
-    last = outside[-1]
-    if last == len(t) - 1:
+DEFAULT_HOLD_S = 5.0  # s: how long a signal must stay in its band, after the entry, to count as settled
+
+
+def settling_time(t, y, final: float, band: float, hold: float = DEFAULT_HOLD_S) -> float:
+    """Time from t[0] to the last entry into |y - final| <= band; inf ("never") unless y then stays in
+    the band to the end of the window *and* the window leaves at least ``hold`` (s) after the entry.
+
+    Without the hold, a ripple wider than the band that happens to be inside it at the window's end
+    would count as settled a moment before the end; with it, settling is a claim the window can show.
+    """
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    if len(t) == 0:
         return math.inf
-    # The crossing between the last sample outside and the first inside, by linear interpolation.
-    y0, y1 = abs(y[last] - final) - band, abs(y[last + 1] - final) - band
-    frac = y0 / (y0 - y1) if y0 != y1 else 1.0
-    return float(t[last] + frac * (t[last + 1] - t[last]) - t[0])
+    outside = np.nonzero(~(np.abs(y - final) <= band))[0]  # a NaN sample is outside
+    if len(outside) == 0:
+        entry = float(t[0])
+    else:
+        last = outside[-1]
+        if last == len(t) - 1:
+            return math.inf
+        # The crossing between the last sample outside and the first inside, by linear interpolation.
+        y0, y1 = abs(y[last] - final) - band, abs(y[last + 1] - final) - band
+        frac = y0 / (y0 - y1) if math.isfinite(y0) and y0 != y1 else 1.0
+        entry = float(t[last] + frac * (t[last + 1] - t[last]))
+    if t[-1] - entry < hold - 1e-9:
+        return math.inf
+    return entry - float(t[0])
+
+
+def ripple(t, y, window: float) -> float:
+    """Peak to peak of y over the trailing ``window`` seconds (a steady oscillation's width); NaN
+    when the signal is shorter than the window, which cannot show a steady state."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    if len(t) == 0 or t[-1] - t[0] < window - 1e-9:
+        return math.nan
+    tail = y[t >= t[-1] - window - 1e-9]
+    return float(np.ptp(tail))
+
+
+def holds_band(settling: float, ripple_p2p: float, band: float) -> bool:
+    """A signal holds a band +-band when it settled (with the hold) and its steady ripple fits in the
+    band's width 2 band: a ripple wider than that leaves the band every period, wherever it is."""
+    return math.isfinite(settling) and math.isfinite(ripple_p2p) and ripple_p2p <= 2.0 * band
 
 
 def overshoot(y, initial: float, final: float) -> float:

@@ -242,6 +242,24 @@ def test_campaign_metrics_against_signals_with_known_answers():
     assert campaign_metrics.quantity("30 deg", "limit") == pytest.approx(math.radians(30))
 
 
+def test_campaign_settling_needs_the_hold_and_the_ripple_kind_measures_a_steady_oscillation():
+    t = np.linspace(0.0, 40.0, 40001)
+    wobble = 1.5 * np.sin(2 * math.pi * (t - 40.0) / 8.0)     # +-1.5 around 0, inside +-1 at the end
+    r = Result(completed=True, steps=len(t) - 1, end_time=40.0, time=t,
+               signals={"m.y": 5.0 + wobble, "m.r": np.full_like(t, 5.0)})
+    base = {"kind": "settling_time", "signal": "m.y", "reference": "m.r", "band": 1.0}
+    specs = [{"name": "settle", **base}, {"name": "no_hold", **base, "hold": "0 s"},
+             {"name": "p2p", "kind": "ripple", "signal": "m.y", "reference": "m.r", "window": "16 s"},
+             {"name": "p2p_raw", "kind": "ripple", "signal": "m.y", "window": 16.0, "after": 20.0}]
+    out = campaign_metrics.compute(r, specs)
+    assert out["settle"] == math.inf and out["no_hold"] > 39.0
+    assert out["p2p"] == pytest.approx(3.0, rel=1e-4) and out["p2p_raw"] == pytest.approx(3.0, rel=1e-4)
+    with pytest.raises(campaign_metrics.MetricError, match="needs 'window'"):
+        campaign_metrics.check({"name": "x", "kind": "ripple", "signal": "m.y"}, "metrics[0]")
+    with pytest.raises(campaign_metrics.MetricError, match=r"metrics\[0\].hold"):
+        campaign_metrics.check({**base, "name": "x", "hold": "-1 s"}, "metrics[0]")
+
+
 def test_ctrl_c_stops_the_campaign_cleanly_with_the_rows_so_far_on_disk(tmp_path):
     path = write_campaign(tmp_path, stop_time=20.0, factors={"U": {"values": [0.3, 0.4, 0.5, 0.6, 0.7]},
                                              "turn_deg": {"low": 10, "high": 40}},

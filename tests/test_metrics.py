@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from auv_study.metrics import parse_window
-from orchestrator.analysis import (error_integrals, fraction, integral, overshoot, rise_time,
-                                   settling_time, total_variation)
+from orchestrator.analysis import (error_integrals, fraction, holds_band, integral, overshoot, ripple,
+                                   rise_time, settling_time, total_variation)
 
 T = np.linspace(0.0, 40.0, 40001)
 
@@ -56,6 +56,58 @@ def test_window_starting_late_measures_time_from_its_start():
     t = T[T >= 10.0]
     y = 1 - np.exp(-(t - 10.0) / 2.0)
     assert settling_time(t, y, 1.0, 0.02) == pytest.approx(-2.0 * math.log(0.02), abs=1e-4)
+
+
+def test_a_signal_that_enters_the_band_and_leaves_it_for_good_never_settles():
+    y = np.where(T < 5.0, 1.0 - T / 5.0, 0.0) + np.where(T > 10.0, (T - 10.0) * 0.1, 0.0)
+    assert settling_time(T, y, 0.0, 0.05) == math.inf
+    # back in at 25 s and held to the end: settled at the last entry, 25 s (crossing interpolated)
+    back = np.where(T > 25.0, 0.0, y)
+    assert settling_time(T, back, 0.0, 0.05) == pytest.approx(25.0, abs=1e-3)
+
+
+def test_a_ripple_wider_than_the_band_inside_it_at_the_window_end_is_not_settled():
+    # +-1.5 band around the target, period 8 s, phase so that the window ends inside the band
+    band, period = 1.0, 8.0
+    y = 1.5 * band * np.sin(2 * math.pi * (T - 40.0) / period)   # y(40) = 0: inside at the end
+    assert abs(y[-1]) <= band
+    assert settling_time(T, y, 0.0, band) == math.inf             # last entry < 1 s before the end
+    assert settling_time(T, y, 0.0, band, hold=0.0) < 40.0         # what a settling without hold said
+    assert ripple(T, y, 2 * period) == pytest.approx(3.0 * band, rel=1e-4)
+    assert not holds_band(settling_time(T, y, 0.0, band, hold=0.0), ripple(T, y, 2 * period), band)
+
+
+def test_a_slow_ripple_that_stays_inside_longer_than_the_hold_still_fails_on_its_width():
+    # period 60 s, +-1.5 band: inside for the last 60 asin(2/3) / 2 pi = 6.97 s, so it "settles" with
+    # a 5 s hold, but its peak to peak over the 40 s is 1.5 (1 + sin 120°) = 2.8 band > the width 2 band
+    band = 1.0
+    y = 1.5 * band * np.sin(2 * math.pi * (T - 40.0) / 60.0)
+    ts = settling_time(T, y, 0.0, band)
+    assert 40.0 - ts == pytest.approx(60.0 * math.asin(2 / 3) / (2 * math.pi), abs=1e-3)
+    assert ripple(T, y, 40.0) == pytest.approx(1.5 * (1 + math.sin(2 * math.pi / 3)), rel=1e-6)
+    assert not holds_band(ts, ripple(T, y, 40.0), band)
+
+
+def test_a_clean_step_settles_holds_and_a_short_hold_window_is_never():
+    y = 1 - np.exp(-T / 2.0)
+    ts = settling_time(T, y, 1.0, 0.02)
+    assert ts == pytest.approx(-2.0 * math.log(0.02), abs=1e-4)
+    assert holds_band(ts, ripple(T, y, 10.0), 0.02)
+    # entering 2 s before the window's end cannot show a 5 s hold; a 1 s hold can
+    t = T[T <= ts + 2.0]
+    assert settling_time(t, y[: len(t)], 1.0, 0.02) == math.inf
+    assert settling_time(t, y[: len(t)], 1.0, 0.02, hold=1.0) == pytest.approx(ts, abs=1e-4)
+    # a signal in the band from the start settles at 0 if the window is at least the hold
+    assert settling_time(T, np.zeros_like(T), 0.0, 0.1) == 0.0
+    assert settling_time(T[T < 3.0], np.zeros(int(np.sum(T < 3.0))), 0.0, 0.1) == math.inf
+    # a window shorter than the ripple window shows no steady state
+    assert math.isnan(ripple(t[:100], y[:100], 10.0))
+
+
+def test_a_nan_sample_is_outside_the_band():
+    y = np.zeros_like(T)
+    y[-10] = math.nan
+    assert settling_time(T, y, 0.0, 0.1) == math.inf
 
 
 def test_total_variation_and_fractions():

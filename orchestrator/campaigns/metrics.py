@@ -4,7 +4,11 @@ Each metric of the campaign file has a ``kind``:
 
     final, min, max, mean, rms          of ``signal``
     iae                                 integral of |signal - reference| (reference optional)
-    settling_time                       of ``signal`` to the final value of ``reference``, ``band``
+    settling_time                       of ``signal`` to the final value of ``reference``, ``band``;
+                                        never (inf) unless it then stays in the band to the window's
+                                        end and at least ``hold`` after the entry (default 5 s)
+    ripple                              peak to peak of ``signal`` (minus ``reference`` if given) over
+                                        the window's last ``window`` (e.g. "16 s"): a steady ripple
     overshoot                           of ``signal`` past the final ``reference``, % of the step
     fraction_at_limit                   share of time with |signal| >= fraction * ``limit``
     total_variation                     sum of |changes| of ``signal``, in multiples of ``limit``
@@ -23,15 +27,16 @@ from importlib.metadata import entry_points
 
 import numpy as np
 
-from ..analysis import integral, overshoot, settling_time, total_variation
+from ..analysis import DEFAULT_HOLD_S, integral, overshoot, ripple, settling_time, total_variation
 
 UNITS = {"1": 1.0, "rad": 1.0, "deg": math.pi / 180.0, "rad/s": 1.0, "deg/s": math.pi / 180.0,
          "s": 1.0, "ms": 1e-3, "min": 60.0, "m": 1.0, "m/s": 1.0, "N": 1.0, "N.m": 1.0, "%": 0.01}
-GENERIC = ("final", "min", "max", "mean", "rms", "iae", "settling_time", "overshoot",
+GENERIC = ("final", "min", "max", "mean", "rms", "iae", "settling_time", "ripple", "overshoot",
            "fraction_at_limit", "total_variation")
 NEEDS_REFERENCE = ("settling_time", "overshoot")
 NEEDS_BAND = ("settling_time",)
 NEEDS_LIMIT = ("fraction_at_limit",)
+NEEDS_WINDOW = ("ripple",)
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S*)\s*$")
 
 
@@ -83,6 +88,8 @@ def check(spec: dict, where: str, known_signals=None) -> None:
             raise MetricError(f"{where}: a {kind} metric needs 'band', e.g. \"1 deg\"")
         if kind in NEEDS_LIMIT and "limit" not in spec:
             raise MetricError(f"{where}: a {kind} metric needs 'limit', e.g. \"30 deg\"")
+        if kind in NEEDS_WINDOW and "window" not in spec:
+            raise MetricError(f"{where}: a {kind} metric needs 'window', the trailing time, e.g. \"16 s\"")
         for key in ("band", "limit"):
             if key in spec:
                 quantity(spec[key], f"{where}.{key}")
@@ -93,6 +100,12 @@ def check(spec: dict, where: str, known_signals=None) -> None:
                 if key in spec and spec[key] not in known_signals:
                     raise MetricError(f"{where}.{key}: {spec[key]!r} is not a recordable variable of the system "
                                       f"(an input, output or local Real, Integer or Boolean)")
+    for key in ("hold", "window"):  # times, for the generic kinds and for other packages' kinds alike
+        if key in spec:
+            value = quantity(spec[key], f"{where}.{key}")
+            if not (value >= 0 if key == "hold" else value > 0):
+                raise MetricError(f"{where}.{key} = {spec[key]!r}: valid is a time "
+                                  f"{'>= 0' if key == 'hold' else '> 0'}, e.g. \"5 s\"")
     if "after" in spec and "before" in spec and not spec["after"] < spec["before"]:
         raise MetricError(f"{where}: 'after' ({spec['after']}) must be before 'before' ({spec['before']})")
 
@@ -156,7 +169,10 @@ def _one(result, spec):
     elif kind == "iae":
         v = integral(t, np.abs(y - (ref if ref is not None else 0.0)))
     elif kind == "settling_time":
-        return settling_time(t, y, ref[-1], quantity(spec["band"], "band")) / scale
+        hold = quantity(spec.get("hold", DEFAULT_HOLD_S), "hold")
+        return settling_time(t, y, ref[-1], quantity(spec["band"], "band"), hold) / scale
+    elif kind == "ripple":
+        return ripple(t, y - (ref if ref is not None else 0.0), quantity(spec["window"], "window")) / scale
     elif kind == "overshoot":
         return overshoot(y, y[0], ref[-1])
     elif kind == "fraction_at_limit":
