@@ -39,6 +39,7 @@ UNITS: dict[str, tuple[dict[str, int], dict[str, float]]] = {
     "rad/s": ({"rad": 1, "s": -1}, {"deg/s": DEG}),
     "rad/s2": ({"rad": 1, "s": -2}, {"deg/s2": DEG}),
     "rad.s": ({"rad": 1, "s": 1}, {"deg.s": DEG}),
+    "1/rad": ({"rad": -1}, {"1/deg": 1.0 / DEG}),
     "s2/m2": ({"s": 2, "m": -2}, {}),
     "kg/m3": ({"kg": 1, "m": -3}, {}),
     "kg.m": ({"kg": 1, "m": 1}, {}),

@@ -18,7 +18,7 @@ from .pid import PIDController, PIDParameters
 from .plant import PlantParameters, PlantState, YawPlant
 from .planner import PlannerParameters
 from .reference import REFERENCE_MODELS, ReferenceGenerator, ReferenceModelParameters, ReferenceParameters
-from .smc import SMCParameters, SlidingModeController
+from .smc import OBSERVER_BANDWIDTH_MAX, SMCParameters, SlidingModeController
 
 # The models' defaults, written once in their dataclasses.
 _V, _P, _X = VehicleModel(), PlantParameters(), PlantState()
@@ -130,6 +130,10 @@ class SMC(AuvSlave):
         param("gain_schedule", _SMC.gain_schedule, None, "'constant' (K) or 'tau_max' (K_factor * tau_max_hat(U))"),
         param("phi", _SMC.phi, "rad/s", "Boundary layer width", **GT0),
         param("switching", _SMC.switching, None, "Switching function: 'sign', 'sat' or 'tanh'"),
+        param("observer_bandwidth", _SMC.observer_bandwidth, "rad/s",
+              "Disturbance observer on the nominal model, d_hat_dot = L (d - d_hat), its estimate fed "
+              "forward; 0: none (the paper's law)", min=0.0, max=OBSERVER_BANDWIDTH_MAX),
+        param("T_act_hat", _SMC.T_act_hat, "s", "Observer: nominal actuator lag of the expected moment", **GT0),
         *nominal_model_variables(SMC_MODEL),
         *CONTROLLER_INPUTS,
         out("tau_c", 0.0, "N.m", "Commanded yaw moment tau_eq + tau_sw"),
@@ -139,17 +143,18 @@ class SMC(AuvSlave):
         out("tau_sw", 0.0, "N.m", "Switching control -K switch(s / phi)"),
         local("e_dot", 0.0, "rad/s", "Heading error rate r - psi_d_dot"),
         local("K_eff", 0.0, "N.m", "Switching gain in use"),
+        local("d_hat", 0.0, "N.m", "Disturbance observer's estimate fed forward (0 without it)"),
     )
 
     def make_model(self) -> SlidingModeController:
         return SlidingModeController(SMCParameters(
             lam=getattr(self, "lambda"), K=self.K, K_factor=self.K_factor, gain_schedule=self.gain_schedule,
-            phi=self.phi, switching=self.switching, model=nominal_model(self, SMC_MODEL)))
+            phi=self.phi, switching=self.switching, observer_bandwidth=self.observer_bandwidth, T_act_hat=self.T_act_hat, model=nominal_model(self, SMC_MODEL)))
 
     def step(self, t: float, h: float) -> None:
-        o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, self.psi_d_ddot)
+        o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, self.psi_d_ddot, h)
         self.tau_c, self.s, self.e, self.tau_eq, self.tau_sw = o.tau_c, o.s, o.e, o.tau_eq, o.tau_sw
-        self.e_dot, self.K_eff = o.e_dot, o.K_eff
+        self.e_dot, self.K_eff, self.d_hat = o.e_dot, o.K_eff, o.d_hat
 
 
 PID_MODEL = ("N_uud", "b0", "alpha", "delta_max", "u_bow_max")
@@ -273,7 +278,15 @@ class Reference(AuvSlave):
         param("T_U_hat", _PLAN.T_U_hat, "s", "planned: nominal surge lag, predicting the speed from U_cmd", **GT0),
         param("T_delta_hat", _PLAN.T_delta_hat, "s", "planned: nominal rudder lag (the feed-forward's lead)", **GT0),
         param("T_bow_hat", _PLAN.T_bow_hat, "s", "planned: nominal bow thruster lag (the feed-forward's lead)", **GT0),
+        param("governor_gain", _PLAN.governor_gain, "1/rad",
+              "planned: the path's clock slows by this per rad the measured heading lags behind the path "
+              "(input psi must be connected); 0: open loop", min=0.0, max=1e3),
+        param("governor_deadband", _PLAN.governor_deadband, "rad", "planned: lag that leaves the clock at full speed",
+              min=0.0, max=3.2),
+        param("governor_rate_min", _PLAN.governor_rate_min, "1", "planned: the slowest clock rate", min=0.01, max=1.0),
+        param("governor_T", _PLAN.governor_T, "s", "planned: time constant of the clock rate", **GT0),
         *nominal_model_variables(REFERENCE_MODEL),
+        inp("psi", 0.0, "rad", "Measured heading, read only by the planned reference's governor"),
         out("psi_d", 0.0, "rad", "Desired heading"),
         out("psi_d_dot", 0.0, "rad/s", "Desired yaw rate"),
         out("psi_d_ddot", 0.0, "rad/s2", "Desired yaw acceleration"),
@@ -285,6 +298,8 @@ class Reference(AuvSlave):
                                          accel_max=self.accel_max)
         planner = PlannerParameters(authority_margin=self.authority_margin, jerk_margin=self.jerk_margin,
                                     T_U_hat=self.T_U_hat, T_delta_hat=self.T_delta_hat, T_bow_hat=self.T_bow_hat,
+                                    governor_gain=self.governor_gain, governor_deadband=self.governor_deadband,
+                                    governor_rate_min=self.governor_rate_min, governor_T=self.governor_T,
                                     model=nominal_model(self, REFERENCE_MODEL))
         ref = ReferenceGenerator(ReferenceParameters(
             heading_table_deg=self.heading_table_deg, speed_table=self.speed_table,
@@ -295,7 +310,7 @@ class Reference(AuvSlave):
         return ref
 
     def step(self, t: float, h: float) -> None:
-        self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = self.model.step(t, h)
+        self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = self.model.step(t, h, self.psi)
 
 
 ALL_FMUS = tuple(globals()[name] for name in FMU_NAMES)

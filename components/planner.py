@@ -25,13 +25,20 @@ class PlannerParameters:
     T_U_hat: float = 1.0           # s, nominal surge lag: the speed predicted from the command
     T_delta_hat: float = 0.1       # s, nominal rudder lag
     T_bow_hat: float = 0.2         # s, nominal bow thruster lag
+    governor_gain: float = 0.0     # 1/rad, the path's clock slows by this per rad the vehicle lags; 0: open loop
+    governor_deadband: float = 0.035  # rad, a lag below this leaves the clock at full speed (2 deg)
+    governor_rate_min: float = 0.2    # 1, the slowest the path's clock runs
+    governor_T: float = 0.3        # s, the clock rate's filter: smooth, so that its derivative stays small
     model: VehicleModel = field(default_factory=VehicleModel)  # the nominal model
 
     def validate(self) -> None:
         for name in ("authority_margin", "jerk_margin"):
             require_range(name, getattr(self, name), 1e-3, 1.0, "in (0, 1]")
-        for name in ("T_U_hat", "T_delta_hat", "T_bow_hat"):
+        for name in ("T_U_hat", "T_delta_hat", "T_bow_hat", "governor_T"):
             require_positive(name, getattr(self, name))
+        require_range("governor_gain", self.governor_gain, 0.0, 1e3, "in [0, 1000] 1/rad")
+        require_range("governor_deadband", self.governor_deadband, 0.0, 3.2, "in [0, pi] rad")
+        require_range("governor_rate_min", self.governor_rate_min, 0.01, 1.0, "in [0.01, 1]")
         self.model.validate()
 
 

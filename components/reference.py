@@ -115,7 +115,15 @@ class PlannedReference:
     """A new path is planned whenever the target moves; between, the path is read off its table.
 
     A target that moves during a turn starts the new path from the current heading at rest (the
-    rate steps to zero; the scenarios move the target only at rest)."""
+    rate steps to zero; the scenarios move the target only at rest).
+
+    With ``governor_gain`` > 0 and the measured heading given, the path's clock is slowed while the
+    vehicle lags behind the path by more than the dead band (trajectory time scaling, as in Dahl and
+    Nielsen's torque-limited path following): a hull heavier or weaker than its model then follows
+    the same path more slowly instead of overshooting its end. The clock only slows within a turn:
+    the rate c at which the vehicle keeps up while speeding up measures the share c^2 of the path's
+    acceleration it has, and braking then asks the same share. With a clock rate c, the outputs are
+    P(tau), c P'(tau) and c^2 P''(tau) + c_dot P'(tau); c = 1 is the open-loop path."""
 
     def __init__(self, params: PlannerParameters, psi0: float, U0: float):
         params.validate()
@@ -123,20 +131,38 @@ class PlannedReference:
         self.U = U0                                   # the predicted speed
         self.path, self.start, self.target = None, 0.0, psi0
         self.psi = psi0
+        self.clock, self.rate = 0.0, 1.0               # path time and clock rate
 
-    def step(self, t: float, h: float, target: float, U_cmd: float) -> tuple[float, float, float]:
-        self.U += (U_cmd - self.U) * min(1.0, h / self.p.T_U_hat)
+    def step(self, t: float, h: float, target: float, U_cmd: float,
+             psi_measured: float | None = None) -> tuple[float, float, float]:
+        p = self.p
+        self.U += (U_cmd - self.U) * min(1.0, h / p.T_U_hat)
         if ssa(target - self.target) != 0.0:
-            psi_now = self.path.at(t - self.start)[0] if self.path else self.psi
+            psi_now = self.path.at(self.clock)[0] if self.path else self.psi
             distance = ssa(target - psi_now)  # the short way round
-            self.path = PlannedPath(psi_now, distance, plan(distance, self.p, self.U))
+            self.path = PlannedPath(psi_now, distance, plan(distance, p, self.U))
             self.start, self.target = t, target
-            self.lead = actuator_lag(self.p, self.U)
+            self.clock, self.rate = 0.0, 1.0
+            self.lead = actuator_lag(p, self.U)
         if self.path is None:
             return self.psi, 0.0, 0.0
-        psi, rate, _ = self.path.at(t + h - self.start)
-        _, _, accel = self.path.at(t + h - self.start + self.lead)  # ahead by the actuators' lag
-        return psi, rate, accel
+        rate = self.rate
+        if p.governor_gain > 0.0 and psi_measured is not None and self.clock < self.path.end:
+            lag = self.path.sign * ssa(self.path.at(self.clock)[0] - psi_measured)  # > 0: behind
+            wanted = 1.0 - p.governor_gain * max(0.0, lag - p.governor_deadband)
+            wanted = min(1.0, max(p.governor_rate_min, wanted))
+            # only slower within a turn: the rate the vehicle could follow while speeding up is
+            # the share of the path's acceleration it has, and braking needs the same share (c^2)
+            rate += min(0.0, wanted - rate) * min(1.0, h / p.governor_T)
+        rate_dot = (rate - self.rate) / h if h > 0.0 else 0.0
+        if rate == 1.0:
+            self.clock = t + h - self.start  # never slowed: the open-loop path's time, as it always was
+        else:
+            self.clock += rate * h
+        self.rate = rate
+        psi, path_rate, _ = self.path.at(self.clock)
+        _, _, accel = self.path.at(self.clock + rate * self.lead)  # ahead by the actuators' lag
+        return psi, rate * path_rate, rate * rate * accel + rate_dot * path_rate
 
 
 @dataclass
@@ -183,11 +209,14 @@ class ReferenceGenerator:
         psi, psi_dot = self.heading(t)
         return psi, psi_dot, 0.0, self.speed(t)[0]
 
-    def step(self, t: float, h: float) -> tuple[float, float, float, float]:
-        """The reference at t + h, after a step of length h from t."""
+    def step(self, t: float, h: float, psi_measured: float | None = None) -> tuple[float, float, float, float]:
+        """The reference at t + h, after a step of length h from t; the measured heading is read by
+        the planned reference's governor only."""
         if self.filter is None:
             return self.at(t + h)
         target = self.heading(t + h)[0]
         U_cmd = self.speed(t + h)[0]
+        if isinstance(self.filter, PlannedReference):
+            return (*self.filter.step(t, h, target, U_cmd, psi_measured), U_cmd)
         return (*self.filter.step(t, h, target, U_cmd), U_cmd)
 

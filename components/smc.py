@@ -5,6 +5,20 @@
 
 With V = m33 s^2 / 2, V_dot <= -eta |s| outside the boundary layer when K >= Delta_max + eta
 (Delta in N.m). K is a constant or scheduled as K_factor * tau_max_hat(U).
+
+Inside the boundary layer the law is a proportional loop on s, and a slow disturbance d leaves a
+steady error of about d phi / (K lambda) (docs/robustness.md: at 2 N.m and 0.8 m/s, more than the
+1 deg band).
+
+The disturbance observer (observer_bandwidth L > 0) estimates the lumped moment d the nominal model
+misses, m33 r_dot = tau + d - d33 r, on the nominal model alone (Chen's nonlinear observer):
+
+    d_hat = z + L m33_hat r,   z_dot = -L z + L (d33_hat r - tau_hat - L m33_hat r)
+
+so that d_hat_dot = L (d - d_hat), and feeds it forward, tau_c = tau_eq - K sat(s/phi) - d_hat.
+tau_hat is the moment the controller expects the actuators to give: its own command, clamped to the
+nominal authority tau_max_hat(U) and lagged by the nominal actuator lag T_act_hat. Only the part of
+d faster than L is left to the boundary layer.
 """
 from __future__ import annotations
 
@@ -19,6 +33,7 @@ SWITCHING_FUNCTIONS = {
     "tanh": math.tanh,
 }
 GAIN_SCHEDULES = ("constant", "tau_max")
+OBSERVER_BANDWIDTH_MAX = 50.0  # rad/s: 1/(2 h) at the scenarios' 0.01 s step
 
 
 @dataclass
@@ -29,6 +44,8 @@ class SMCParameters:
     gain_schedule: str = "tau_max"
     phi: float = 0.1                  # rad/s, boundary-layer width
     switching: str = "sat"
+    observer_bandwidth: float = 0.0   # rad/s, L of the disturbance observer; 0: none (the paper's law)
+    T_act_hat: float = 0.15           # s, nominal actuator lag of the observer's applied-moment estimate
     model: VehicleModel = field(default_factory=VehicleModel)  # the controller's nominal model
 
     def validate(self) -> None:
@@ -36,6 +53,10 @@ class SMCParameters:
         require_positive("phi", self.phi)
         if self.switching not in SWITCHING_FUNCTIONS:
             raise ParameterError("switching", self.switching, f"one of {sorted(SWITCHING_FUNCTIONS)}")
+        if not (0.0 <= self.observer_bandwidth <= OBSERVER_BANDWIDTH_MAX):
+            raise ParameterError("observer_bandwidth", self.observer_bandwidth,
+                                 f"in [0, {OBSERVER_BANDWIDTH_MAX:g}] rad/s")
+        require_positive("T_act_hat", self.T_act_hat)
         if self.gain_schedule not in GAIN_SCHEDULES:
             raise ParameterError("gain_schedule", self.gain_schedule, f"one of {list(GAIN_SCHEDULES)}")
         if self.gain_schedule == "constant":
@@ -54,6 +75,7 @@ class SMCOutput:
     tau_eq: float
     tau_sw: float
     K_eff: float
+    d_hat: float = 0.0   # the observer's disturbance estimate in use this step (N.m)
 
 
 class SlidingModeController:
@@ -61,13 +83,16 @@ class SlidingModeController:
         self.p = params or SMCParameters()
         self.p.validate()
         self._switch = SWITCHING_FUNCTIONS[self.p.switching]
+        self.z = None        # the observer's state, set at the first step so that d_hat starts at 0
+        self.tau_hat = 0.0   # the moment the actuators are expected to give
 
     def gain(self, U: float) -> float:
         p = self.p
         return p.K if p.gain_schedule == "constant" else p.K_factor * p.model.tau_max(U)
 
     def compute(self, psi: float, r: float, U: float,
-                psi_d: float, psi_d_dot: float, psi_d_ddot: float) -> SMCOutput:
+                psi_d: float, psi_d_dot: float, psi_d_ddot: float, h: float = 0.0) -> SMCOutput:
+        """The moment for the current measurement; then the observer (if any) advances by h."""
         p, m = self.p, self.p.model
         e = ssa(psi - psi_d)
         e_dot = r - psi_d_dot
@@ -75,4 +100,20 @@ class SlidingModeController:
         tau_eq = m.m33 * (psi_d_ddot - p.lam * e_dot) + m.d33(U, r) * r
         K = self.gain(U)
         tau_sw = -K * self._switch(s / p.phi)
-        return SMCOutput(tau_eq + tau_sw, s, e, e_dot, tau_eq, tau_sw, K)
+        tau_c, d_hat = tau_eq + tau_sw, 0.0
+        if p.observer_bandwidth > 0.0:
+            d_hat = self._observe(r, U, h, tau_c)
+            tau_c -= d_hat
+        return SMCOutput(tau_c, s, e, e_dot, tau_eq, tau_sw, K, d_hat)
+
+    def _observe(self, r: float, U: float, h: float, tau_c: float) -> float:
+        """This step's estimate, then the observer advanced by h with this step's command."""
+        p, m, L = self.p, self.p.model, self.p.observer_bandwidth
+        if self.z is None:
+            self.z = -L * m.m33 * r
+        d_hat = sat(self.z + L * m.m33 * r, m.tau_max(U))  # more than the authority cannot be cancelled
+        command = sat(tau_c - d_hat, m.tau_max(U))
+        self.tau_hat += (1.0 - math.exp(-h / p.T_act_hat)) * (command - self.tau_hat)
+        target = m.d33(U, r) * r - self.tau_hat - L * m.m33 * r   # z_dot = -L z + L target, exact
+        self.z = target + (self.z - target) * math.exp(-L * h)
+        return d_hat

@@ -9,6 +9,8 @@ shared structure is written, and a test checks that the committed files are what
 - scenario3_paper_gains.json  SMC-CA with the paper's lambda=50, K=3, phi=0.01
 - scenarioN_refmodel.json   SMC-CA behind a reference model tuned towards the bang-bang bound
 - scenarioN_planned.json    SMC-CA behind the planned reference (the nominal model's fastest turn)
+- scenarioN_best.json       the recommended controller: SMC-CA with the disturbance observer behind
+                            the planned reference with its governor (README, docs/robustness.md)
 """
 from __future__ import annotations
 
@@ -38,12 +40,19 @@ VARIANTS = {
                   "Allocator.fmu", {}),
     "_planned": ("SMC-CA behind the planned reference: the fastest turn of the nominal model at the "
                  "predicted speed, with margins, planned at each new target", "SMC.fmu", "Allocator.fmu", {}),
+    "_best": ("the recommended controller: SMC-CA with a disturbance observer on its nominal model "
+              "(3 rad/s) behind the planned reference, whose governor slows the path's clock while the "
+              "measured heading lags behind it", "SMC.fmu", "Allocator.fmu", {"observer_bandwidth": 3.0}),
 }
 # Reference-model settings of the _refmodel and _planned variants (docs/results.md, docs/robustness.md).
 REFERENCE_MODELS = {
     "_refmodel": {"use_reference_model": True, "wn": 2.0, "rate_max": 0.32, "accel_max": 0.25},
     "_planned": {"use_reference_model": True, "reference_model": "planned"},
+    "_best": {"use_reference_model": True, "reference_model": "planned", "authority_margin": 0.95,
+              "governor_gain": 10.0},
 }
+# What a variant connects beyond CONNECTIONS: the governor reads the measured heading.
+EXTRA_CONNECTIONS = {"_best": [("plant.psi", "reference.psi")]}
 
 CONNECTIONS = [
     ("reference.psi_d", "controller.psi_d"),
@@ -76,7 +85,7 @@ def system(n: int, variant: str) -> dict:
             {"name": "allocator", "fmu": f"../fmus/{allocator}", "parameters": {}},
             {"name": "plant", "fmu": "../fmus/Plant.fmu", "parameters": {"psi0": 0.0, "U0": 0.4}},
         ],
-        "connections": [{"from": a, "to": b} for a, b in CONNECTIONS],
+        "connections": [{"from": a, "to": b} for a, b in CONNECTIONS + EXTRA_CONNECTIONS.get(variant, [])],
         "experiment": {"start": 0.0, "stop": 80.0, "step": 0.01},
         "algorithm": {"type": "gauss-seidel"},
         "output": {"mcap": f"runs/{name}.mcap"},
@@ -86,7 +95,7 @@ def system(n: int, variant: str) -> dict:
 # The study's campaigns (docs/robustness.md): one file per controller and campaign, so that every
 # controller runs the same cases (same seed) and each result folder holds one controller.
 CONTROLLERS = {"smc-ca": "", "smc-rudder": "_rudder", "pid-ca": "_pid", "smc-ca-refmodel": "_refmodel",
-               "smc-ca-planned": "_planned"}
+               "smc-ca-planned": "_planned", "best": "_best"}
 ENVELOPE_SPEEDS = [0.2, 0.3, 0.4, 0.6, 0.8, 1.0, 1.2, 1.6]     # m/s
 ENVELOPE_STEPS_DEG = [10, 20, 45, 90, 135, 170]
 ENVELOPE_STOP_S = 60.0
@@ -116,6 +125,40 @@ UNCERTAINTY_SET = {
     "plant.phase_d": "phase_d",
 }
 UNCERTAINTY_BASE_POINTS = 128   # Saltelli: 128 (9 + 2) = 1408 cases per controller
+
+
+# The margin chart: the uncertainty box grown in five levels g, each scale's half-width 0.3 + 0.2 g
+# (so +-30 % to +-50 %) and the disturbance's amplitude up to 2 + 2 g N.m (2 to 4); each case draws a
+# point of the unit box (u in [-1, 1], a in [0, 1]) and the level scales it.
+MARGIN_GROWTH = [0.0, 0.25, 0.5, 0.75, 1.0]
+MARGIN_CASES = 400   # a Latin hypercube: 80 cases per level
+MARGIN_SCALES = {"m33": "plant.I_z", "N_ur": "plant.N_ur", "N_rr": "plant.N_rr", "N_uud": "plant.Nprime_delta",
+                 "b0": "plant.b0", "alpha": "plant.alpha"}
+MARGIN_CONTROLLERS = ("smc-ca", "best")
+
+
+def margin(controller: str) -> dict:
+    width = "(0.3 + 0.2 * growth)"
+    scale = {name: f"(1 + {width} * u_{name})" for name in MARGIN_SCALES}
+    return {
+        "name": f"margin-{controller}",
+        "description": "The uncertainty box grown: the six plant scales +-(30 + 20 g) %, A_d up to (2 + 2 g) N.m, "
+                       "g in 0..1; where the first failures appear (docs/robustness.md, the margin chart).",
+        "system": f"../scenario3{CONTROLLERS[controller]}.json",
+        "factors": {"growth": {"values": MARGIN_GROWTH},
+                    **{f"u_{name}": {"low": -1.0, "high": 1.0} for name in MARGIN_SCALES},
+                    "a_d": {"low": 0.0, "high": 1.0}, "T_d": {"low": 4.0, "high": 16.0},
+                    "phase_d": {"low": 0.0, "high": 6.283185307179586}},
+        "set": {"plant.I_z": f"20 * {scale['m33']} + 30 * ({scale['m33']} - 1)",
+                "plant.N_ur": f"-7 * {scale['N_ur']}", "plant.N_rr": f"-49 * {scale['N_rr']}",
+                "plant.Nprime_delta": f"0.00505 * {scale['N_uud']}", "plant.b0": f"14 * {scale['b0']}",
+                "plant.alpha": f"4 * {scale['alpha']}", "plant.A_d": "(2 + 2 * growth) * a_d", "plant.T_d": "T_d",
+                "plant.phase_d": "phase_d"},
+        "design": {"type": "lhs", "samples": MARGIN_CASES, "seed": 11},
+        "metrics": [{"name": "first", "kind": "auv.heading_step", "before": 30.0},
+                    {"name": "turn", "kind": "auv.heading_step", "after": 30.0}],
+        "keep_logs": "none",
+    }
 
 
 def envelope(controller: str) -> dict:
@@ -151,13 +194,15 @@ def uncertainty(controller: str) -> dict:
 def files() -> dict[str, str]:
     out = {}
     for n in SCENARIOS:
-        for variant in ("", "_rudder", "_pid", "_refmodel", "_planned"):
+        for variant in ("", "_rudder", "_pid", "_refmodel", "_planned", "_best"):
             out[f"scenario{n}{variant}.json"] = json.dumps(system(n, variant), indent=2) + "\n"
     for variant in ("_paper_gains",):
         out[f"scenario3{variant}.json"] = json.dumps(system(3, variant), indent=2) + "\n"
     for controller in CONTROLLERS:
         out[f"campaigns/envelope-{controller}.json"] = json.dumps(envelope(controller), indent=2) + "\n"
         out[f"campaigns/uncertainty-{controller}.json"] = json.dumps(uncertainty(controller), indent=2) + "\n"
+    for controller in MARGIN_CONTROLLERS:
+        out[f"campaigns/margin-{controller}.json"] = json.dumps(margin(controller), indent=2) + "\n"
     return out
 
 

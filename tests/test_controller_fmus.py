@@ -111,3 +111,48 @@ def test_pid_integral_state_is_clamped_to_the_authority(fmu):
     for _ in range(3000):  # 30 s of 5 deg error would integrate to 2.6 rad.s
         pid.step(0.01, psi=0.0, psi_d=math.radians(5), r=0.0, U=0.4)
     assert abs(pid.get("tau_i")) <= tau_max(0.4) * (1 + 1e-9)
+
+
+def steady_heading_error(observer_bandwidth):
+    """Scenario 1 with a constant disturbance (period 1e6 s, phase 90°) and the nominal plant: the
+    controller's steady error and estimate at 35 s, the speed still 0.4 m/s."""
+    import numpy as np
+    import orchestrator
+    from fmu_harness import ROOT
+    result = orchestrator.simulate(ROOT / "ssp" / "scenario1.json", stop_time=36.0, parameters={
+        "plant.A_d": 1.5, "plant.T_d": 1e6, "plant.phase_d": math.pi / 2,
+        "controller.observer_bandwidth": observer_bandwidth})
+    k = int(np.searchsorted(result.time, 35.0))
+    return float(result["controller.e"][k]), float(result["controller.d_hat"][k])
+
+
+def test_the_boundary_layer_leaves_the_analytic_steady_error_and_the_observer_removes_it():
+    # Inside the layer m33 s_dot = -(K/phi) s + d, so at rest s = phi d / K and e = s / lambda, with
+    # K = 1.4 tau_max_hat(0.4) (the defaults), lambda = 1, phi = 0.1
+    expected = 0.1 * 1.5 / (1.4 * tau_max(0.4) * 1.0)
+    e, d_hat = steady_heading_error(0.0)
+    assert e == pytest.approx(expected, rel=0.01) and d_hat == 0.0
+    # with the observer (nominal model = plant here) the estimate is the disturbance, the error gone
+    e, d_hat = steady_heading_error(3.0)
+    assert d_hat == pytest.approx(1.5, rel=0.01)
+    assert abs(e) < 0.01 * expected
+
+
+def test_the_controller_reads_only_what_a_vehicle_measures():
+    # Its inputs are the measurements and the reference; nothing of the plant's truth (parameters,
+    # the disturbance) is an input, and the recommended systems connect nothing else to it.
+    import json
+    from fmpy import read_model_description
+    from fmu_harness import FMU_DIR, ROOT
+    inputs = {v.name for v in read_model_description(str(FMU_DIR / "SMC.fmu")).modelVariables
+              if v.causality == "input"}
+    assert inputs == {"psi", "r", "U", "psi_d", "psi_d_dot", "psi_d_ddot"}
+    allowed = {"plant.psi", "plant.r", "plant.U", "reference.psi_d", "reference.psi_d_dot", "reference.psi_d_ddot"}
+    for name in ("scenario1_best", "scenario2_best", "scenario3_best"):
+        doc = json.loads((ROOT / "ssp" / f"{name}.json").read_text())
+        feeds = {c["from"] for c in doc["connections"] if c["to"].startswith("controller.")}
+        assert feeds <= allowed, (name, feeds - allowed)
+    for kind in ("uncertainty", "envelope"):
+        doc = json.loads((ROOT / "ssp" / "campaigns" / f"{kind}-best.json").read_text())
+        # a campaign varies the plant (the truth) and the scenario; the controller keeps its nominal model
+        assert not [t for t in doc["set"] if t.startswith("controller.")], kind

@@ -75,3 +75,50 @@ def test_reference_fmu_follows_the_planned_turn_and_replans_when_the_target_move
     # the planned turn's duration, as planned on its own
     moving = t[(t > 1.0) & (t < 20.0) & (np.abs(psi - STEP) > 1e-9)]
     assert moving[-1] - 1.0 == pytest.approx(plan(STEP, PlannerParameters(), 0.4)[-1][0], abs=0.02)
+
+
+def run_governed(lag_rad: float, gain: float = 10.0, steps: int = 600, h: float = 0.01):
+    """The planned reference with its governor, fed a measured heading that lags the path by a
+    constant ``lag_rad``: the outputs and the open-loop path's own values at the path's clock."""
+    from components.reference import PlannedReference
+    params = PlannerParameters(governor_gain=gain)
+    ref = PlannedReference(params, 0.0, 0.4)
+    out = []
+    for k in range(steps):
+        behind = (ref.path.at(ref.clock)[0] if ref.path else 0.0) - lag_rad   # what the governor compares
+        psi_d, rate, accel = ref.step(k * h, h, STEP, 0.4, behind)
+        ahead = ref.path.at(ref.clock + ref.rate * ref.lead)[2]  # the feed-forward leads by the actuators' lag
+        out.append((psi_d, rate, accel, ref.path.at(ref.clock)[1], ahead, ref.rate))
+    return np.array(out), params
+
+
+def test_the_governor_leaves_a_followed_path_alone_and_slows_it_by_the_lag():
+    # followed within the dead band: exactly the open-loop path at the same clock
+    within, params = run_governed(0.5 * PlannerParameters().governor_deadband)
+    assert np.all(within[:, 5] == 1.0)
+    # a lag of 3 deg: the clock rate settles at 1 - k (lag - deadband), the outputs are the path at
+    # that rate: rate c P', acceleration c^2 P'' (c constant, so no c_dot term)
+    lag = math.radians(3.0)
+    out, params = run_governed(lag)
+    c = 1.0 - params.governor_gain * (lag - params.governor_deadband)
+    late = out[-100:]
+    assert late[:, 5] == pytest.approx(c, abs=1e-6)
+    assert late[:, 1] == pytest.approx(c * late[:, 3], rel=1e-6)
+    assert late[:, 2] == pytest.approx(c * c * late[:, 4], rel=1e-5, abs=1e-8)
+    # the clock only slows within a turn: a lag that goes away leaves the rate where it was
+    from components.reference import PlannedReference
+    ref = PlannedReference(PlannerParameters(governor_gain=10.0), 0.0, 0.4)
+    for k in range(600):
+        on_path = ref.path.at(ref.clock)[0] if ref.path else 0.0
+        ref.step(k * 0.01, 0.01, STEP, 0.4, on_path - (lag if k < 500 else 0.0))
+        if k == 499:
+            slowed = ref.rate
+    assert slowed == pytest.approx(c, abs=1e-6) and ref.rate == slowed
+
+
+def test_without_a_measured_heading_or_gain_the_governed_reference_is_the_open_loop_one():
+    from components.reference import PlannedReference
+    a = PlannedReference(PlannerParameters(), 0.0, 0.4)
+    b = PlannedReference(PlannerParameters(governor_gain=10.0), 0.0, 0.4)
+    for k in range(800):
+        assert a.step(k * 0.01, 0.01, STEP, 0.4) == b.step(k * 0.01, 0.01, STEP, 0.4, None)
