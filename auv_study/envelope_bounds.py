@@ -35,15 +35,17 @@ def _cell(cell) -> dict:
             "status": b.status.splitlines()[0][:80]}
 
 
-def load_or_compute(path: Path, speeds, steps_deg, step_time: float, processes: int = 1) -> list[dict]:
-    """The cached table if it covers the grid, else computed and written to ``path``."""
+def load_or_compute(path: Path, speeds, steps_deg, step_time: float, processes: int = 1,
+                    disturbance: bool = True) -> list[dict]:
+    """The cached table if it covers the grid, else computed and written to ``path`` (one file per
+    disturbance setting: the caller names it)."""
     want = {(float(U), float(s)) for U in speeds for s in steps_deg}
     if path.is_file():
         with path.open() as f:
             rows = [{k: (v if k == "status" else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
         if {(r["U"], r["step_deg"]) for r in rows} >= want:
             return [r for r in rows if (r["U"], r["step_deg"]) in want]
-    rows = compute(speeds, steps_deg, step_time, processes=processes)
+    rows = compute(speeds, steps_deg, step_time, disturbance=disturbance, processes=processes)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     with tmp.open("w", newline="") as f:

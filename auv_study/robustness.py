@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -26,16 +27,30 @@ CONTROLLERS = {  # campaign suffix -> label, in the order of the figures
     "pid-ca": "PID-CA",
     "smc-ca-refmodel": "SMC-CA + reference model",
     "smc-ca-planned": "SMC-CA + planned reference",
+    "best": "Recommended (observer + governed plan)",
 }
-BEST = "smc-ca-planned"
-KINDS = ("envelope", "uncertainty")
-TARGETS = {  # issue 13, part 5
+BEST = "best"
+# The campaigns each controller runs. The Monte Carlo asks how the paper's law, the planned reference
+# and the recommended controller hold under model error: PID-CA and SMC rudder-only already fail to
+# hold the band on the nominal envelope, and the reference model is superseded by the planned
+# reference; their uncertainty files still run on their own (`campaign run`). The margin chart grows
+# the box for the paper's law and the recommended controller.
+RUNS = {"envelope": tuple(CONTROLLERS), "uncertainty": ("smc-ca", "smc-ca-planned", "best"),
+        "margin": ("smc-ca", "best"), "envelope-calm": ("smc-ca", "smc-ca-planned", "best")}
+# Each envelope kind's disturbance (the plant's 1 N.m, 8 s sine, or none) and the file of its bounds.
+ENVELOPES = {"envelope": (True, "bounds.csv"), "envelope-calm": (False, "bounds-calm.csv")}
+KINDS = tuple(RUNS)
+TARGETS = {  # issue 17, for the recommended controller
     "s3_ratio": 1.03, "s3_overshoot_pct": 1.0,
-    "envelope_median_ratio": 1.10, "envelope_worst_ratio": 1.30, "envelope_overshoot_pct": 2.0,
-    "mc_p99_over_nominal": 1.5,
+    "envelope_median_ratio": 1.05, "envelope_worst_ratio": 1.20, "envelope_overshoot_pct": 2.0,
+    "mc_failures": 0, "mc_p99_over_nominal": 1.5, "mc_overshoot_p99_pct": 5.0,
 }
-# A Monte Carlo case fails when a step never settles, the heading ends more than 5 deg off, or the
-# run did not finish ok.
+# What the page claims of the recommended controller and the planned reference, measured over the full
+# envelope (docs/robustness.md) and checked by tests/test_robustness.py on its tightest cells.
+CLAIMS = {"envelope_worst_ratio": 1.25}
+# A Monte Carlo case fails when a step does not hold the 1 deg band (never settled with the 5 s
+# hold, or not in the band for a whole disturbance period at the window's end), the heading ends
+# more than 5 deg off, or the run did not finish ok.
 DIVERGED_DEG = 5.0
 
 
@@ -50,11 +65,18 @@ def run(out: Path, workers: int | None = None, scheduler: str | None = None, kin
 
     for kind in kinds:
         for c in controllers:
+            if c not in RUNS[kind]:
+                continue
+            started = time.monotonic()
             campaign = campaigns.load(campaign_file(kind, c))
             campaigns.run(campaign, out / f"{kind}-{c}", workers=workers, scheduler=scheduler, resume=True,
                           progress=progress, announce=announce)
-    if "envelope" in kinds:
-        envelope_bounds(out, processes=workers or 2)
+            announce(f"{kind}-{c}: {time.monotonic() - started:.0f} s")
+    for kind in ENVELOPES:
+        if kind in kinds:
+            started = time.monotonic()
+            envelope_bounds(out, processes=workers or 2, kind=kind)
+            announce(f"bounds of {kind}: {time.monotonic() - started:.0f} s")
 
 
 def envelope_grid() -> tuple[list[float], list[float], float]:
@@ -66,11 +88,13 @@ def envelope_grid() -> tuple[list[float], list[float], float]:
     return doc["factors"]["U"]["values"], doc["factors"]["step_deg"]["values"], step_time
 
 
-def envelope_bounds(out: Path, processes: int = 1):
+def envelope_bounds(out: Path, processes: int = 1, kind: str = "envelope"):
     from . import envelope_bounds as eb
     speeds, steps, step_time = envelope_grid()
+    disturbance, name = ENVELOPES[kind]
     import pandas as pd
-    return pd.DataFrame(eb.load_or_compute(out / "bounds.csv", speeds, steps, step_time, processes=processes))
+    return pd.DataFrame(eb.load_or_compute(out / name, speeds, steps, step_time, processes=processes,
+                                           disturbance=disturbance))
 
 
 # ---------------------------------------------------------------- reading the results
@@ -83,20 +107,20 @@ def rows(out: Path, kind: str, controller: str):
     return campaigns.read_rows(folder)
 
 
-def envelope_table(out: Path):
+def envelope_table(out: Path, kind: str = "envelope"):
     """One row per (controller, U, step): the metrics with the bound and settling / bound."""
     import pandas as pd
     frames = []
     for c in CONTROLLERS:
-        r = rows(out, "envelope", c)
+        r = rows(out, kind, c)
         if r is None:
             continue
         r = r.copy()
         r["controller"] = c
         frames.append(r)
     if not frames:
-        raise FileNotFoundError(f"{out}: no envelope results; run `python -m auv_study robustness` first")
-    bounds = envelope_bounds(out)
+        raise FileNotFoundError(f"{out}: no {kind} results; run `python -m auv_study robustness` first")
+    bounds = envelope_bounds(out, kind=kind)
     table = pd.concat(frames, ignore_index=True).merge(bounds, left_on=["U", "step_deg"],
                                                        right_on=["U", "step_deg"], how="left")
     table["ratio"] = table["step.settling_1deg_s"] / table["bound_s"]
@@ -105,7 +129,8 @@ def envelope_table(out: Path):
 
 def failed(r):
     """Boolean per Monte Carlo row: a step did not hold the band (never settled with the 5 s hold,
-    or a steady ripple wider than the band's 2°), the heading ended off, or the run was not ok."""
+    or not inside it for a whole disturbance period at its window's end), the heading ended off, or
+    the run was not ok."""
     held = (r["first.band_held"] == 1.0) & (r["turn.band_held"] == 1.0)
     off = np.abs(r["turn.steady_mean_deg"]) > DIVERGED_DEG
     return (r["status"] != "ok") | ~held | off
@@ -210,7 +235,16 @@ def write(out: Path, doc: Path = ROOT / "docs" / "robustness.md", figures: Path 
     mc_stats: dict = {}
     body = envelope_section(env, present, speeds, steps, step_time, save, plt)
     body += uncertainty_section(out, present, save, plt, figures, mc_stats)
-    lines = targets_section(env, mc_stats) + limits_section(env, out) + body
+    body += margin_section(out, save, plt)
+    try:
+        calm = envelope_table(out, "envelope-calm")
+    except FileNotFoundError:
+        calm = None
+    if calm is not None:
+        import shutil
+        shutil.copyfile(out / ENVELOPES["envelope-calm"][1], figures / ENVELOPES["envelope-calm"][1])
+        body = calm_section(calm, [c for c in CONTROLLERS if (calm["controller"] == c).any()]) + body
+    lines = targets_section(env, mc_stats, calm) + limits_section(env, out) + body
     text = doc.read_text() if doc.is_file() else "# The study beyond the paper\n\n" + RESULTS_MARK + "\n"
     head = text.split(RESULTS_MARK)[0]
     doc.write_text(head + RESULTS_MARK + "\n\n" + GENERATED_NOTE + "\n\n" + "\n".join(lines).rstrip() + "\n")
@@ -275,6 +309,23 @@ def envelope_section(env, present, speeds, steps, step_time, save, plt) -> list[
     return lines
 
 
+def calm_section(calm, present) -> list[str]:
+    """The envelope without the disturbance: each controller against the calm bound."""
+    lines = ["### The envelope without the disturbance", "",
+             "The same 48 cells with A_d = 0 (`ssp/campaigns/envelope-calm-<controller>.json`), each against the bound "
+             "without the disturbance ([robustness/bounds-calm.csv](robustness/bounds-calm.csv)).", "",
+             "| controller | median settling / bound | worst cell | overshoot max (%) | cells that hold the band |",
+             "| --- | ---: | ---: | ---: | ---: |"]
+    for c in present:
+        part = calm[calm["controller"] == c]
+        ratio = np.where(np.isfinite(part["ratio"].to_numpy(dtype=float)), part["ratio"].to_numpy(dtype=float), np.inf)
+        worst = part.iloc[int(np.argmax(ratio))]
+        lines.append(f"| {CONTROLLERS[c]} | {_f(float(np.median(ratio)))} | {_f(float(ratio.max()))} "
+                     f"({worst['U']:g} m/s, {worst['step_deg']:g}°) | {_f(float(part['step.overshoot_pct'].max()), '{:.1f}')} | "
+                     f"{int((part['step.band_held'] == 1.0).sum())} of {len(part)} |")
+    return lines + [""]
+
+
 def envelope_actuators(env, present, speeds, steps, save, plt) -> list[str]:
     """Per speed, over the steps: both actuators saturated, the bow's share, the commands' activity."""
     cols = [("step.both_saturated", "both actuators saturated (share of the run)", "{:.1%}"),
@@ -337,8 +388,8 @@ def envelope_claims(env, present, speeds) -> list[str]:
     return lines
 
 
-def targets_section(env, mc_stats: dict) -> list[str]:
-    """Issue 13's targets for the best configuration beside what the campaigns measured."""
+def targets_section(env, mc_stats: dict, calm=None) -> list[str]:
+    """Issue 17's targets for the recommended controller beside what the campaigns measured."""
     from .bound import minimum_settling_time
     from .paper import S3_SPEED, S3_TURN_RAD, WINDOWS
     t = TARGETS
@@ -354,27 +405,61 @@ def targets_section(env, mc_stats: dict) -> list[str]:
              s3.turn_s / bound.time_s <= t["s3_ratio"]),
             ("scenario 3: overshoot", f"≤ {t['s3_overshoot_pct']:g} %", f"{s3.overshoot_pct:.2f} %",
              s3.overshoot_pct <= t["s3_overshoot_pct"]),
-            ("envelope: median settling / bound", f"≤ {t['envelope_median_ratio']:.2f}", f"{np.median(ratio):.3f}",
-             np.median(ratio) <= t["envelope_median_ratio"]),
+            ("envelope (with the 1 N·m disturbance): median settling / bound", f"≤ {t['envelope_median_ratio']:.2f}",
+             f"{np.median(ratio):.3f}", np.median(ratio) <= t["envelope_median_ratio"]),
             ("envelope: worst cell", f"≤ {t['envelope_worst_ratio']:.2f}",
              f"{ratio.max():.3f} ({worst['U']:g} m/s, {worst['step_deg']:g}°)", ratio.max() <= t["envelope_worst_ratio"]),
             ("envelope: overshoot in every cell", f"≤ {t['envelope_overshoot_pct']:g} %",
-             f"max {over.max():.2f} %; {int((over > t['envelope_overshoot_pct']).sum())} of {len(over)} cells over, "
-             f"all of them {', '.join(f'{s:g}°' for s in sorted(set(part.loc[part['step.overshoot_pct'] > t['envelope_overshoot_pct'], 'step_deg'])))}",
-             over.max() <= t["envelope_overshoot_pct"])]
+             f"max {over.max():.2f} %; {int((over > t['envelope_overshoot_pct']).sum())} of {len(over)} cells over",
+             over.max() <= t["envelope_overshoot_pct"]),
+            ("envelope: cells that hold the band", "all", f"{int((part['step.band_held'] == 1.0).sum())} of {len(part)}",
+             bool((part["step.band_held"] == 1.0).all()))]
+    if calm is not None and (calm["controller"] == BEST).any():
+        q = calm[calm["controller"] == BEST]
+        cr = np.where(np.isfinite(q["ratio"].to_numpy(dtype=float)), q["ratio"].to_numpy(dtype=float), np.inf)
+        cw = q.iloc[int(np.argmax(cr))]
+        rows.insert(3, ("envelope without the disturbance: median settling / bound", f"≤ {t['envelope_median_ratio']:.2f}",
+                        f"{np.median(cr):.3f}", np.median(cr) <= t["envelope_median_ratio"]))
+        rows.insert(5, ("envelope without the disturbance: worst cell", f"≤ {t['envelope_worst_ratio']:.2f}",
+                        f"{cr.max():.3f} ({cw['U']:g} m/s, {cw['step_deg']:g}°)", cr.max() <= t["envelope_worst_ratio"]))
+        cover = q["step.overshoot_pct"].to_numpy(dtype=float)
+        rows.insert(7, ("envelope without the disturbance: overshoot in every cell", f"≤ {t['envelope_overshoot_pct']:g} %",
+                        f"max {cover.max():.2f} %", cover.max() <= t["envelope_overshoot_pct"]))
     if BEST in mc_stats:
         m = mc_stats[BEST]
-        rows += [("Monte Carlo: failures", "none", f"{m['failures']} of {m['cases']}", m["failures"] == 0),
+        rows += [("Monte Carlo: failures", f"{t['mc_failures']}", f"{m['failures']} of {m['cases']}",
+                  m["failures"] <= t["mc_failures"]),
                  ("Monte Carlo: p99 turn settling / nominal", f"≤ {t['mc_p99_over_nominal']:.1f}",
                   (f"{_f(m['p99'] / m['nominal'])} ({_f(m['p99'])} s / {_f(m['nominal'])} s)" if math.isfinite(m["p99"])
                    else f"never: {m['failures'] / m['cases']:.1%} of the cases fail; over those that settle "
                         f"{m['p99_settled'] / m['nominal']:.2f} ({m['p99_settled']:.2f} s / {m['nominal']:.2f} s)"),
-                  m["p99"] / m["nominal"] <= t["mc_p99_over_nominal"])]
-    lines = ["### The best configuration against its targets", "",
-             f"{CONTROLLERS[BEST]} (`ssp/{nominal_system(BEST).name}` and the campaigns' `-{BEST}` files):", "",
+                  m["p99"] / m["nominal"] <= t["mc_p99_over_nominal"]),
+                 ("Monte Carlo: turn overshoot p99", f"≤ {t['mc_overshoot_p99_pct']:g} %", f"{m['overshoot_p99']:.2f} %",
+                  m["overshoot_p99"] <= t["mc_overshoot_p99_pct"])]
+    lines = ["### The recommended controller against its targets", "",
+             f"{CONTROLLERS[BEST]}: `ssp/{nominal_system(BEST).name}` and the campaigns' `-{BEST}` files. Every "
+             "settling time here counts only if the heading then stays in the 1° band for 5 s and to the end of its "
+             "window; a Monte Carlo case holds the band only if it is inside it for a whole disturbance period at "
+             "the end.", "",
              "| target | wanted | measured | met |", "| --- | --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
-    return lines + ["", "Why the misses are misses is in the sections below (\"What limits it\").", ""]
+    return lines + ["", "Why the misses are misses, measured, is in \"What limits it\" below.", ""]
+
+
+def stop_on_target_ratio(step_deg: float, band_deg: float = 1.0) -> float:
+    """A rest-to-rest bang-bang that stops on its target enters the band at 2 sqrt(S) - sqrt(2 b)
+    (in units of sqrt(m33 / tau)); the bound may stop at the band's far edge instead and brake inside
+    the band, 2 sqrt(S + b) - 2 sqrt(b). Their ratio is what stopping on the target costs by itself."""
+    S, b = step_deg, band_deg
+    return (2 * math.sqrt(S) - math.sqrt(2 * b)) / (2 * math.sqrt(S + b) - 2 * math.sqrt(b))
+
+
+def authority(r, U: float):
+    """The plant's own tau_max(U) in each Monte Carlo row (its drawn scales of N_uud, b0, alpha)."""
+    nominal = VehicleModel()
+    b_r = nominal.b_rudder(U) * r["N_uud_scale"].to_numpy()
+    b_b = nominal.b0 * r["b0_scale"].to_numpy() * np.exp(-nominal.alpha * r["alpha_scale"].to_numpy() * U * U)
+    return b_r * nominal.delta_max + b_b * nominal.u_bow_max
 
 
 def path_band_entry(step_deg: float, U: float, params) -> float:
@@ -385,61 +470,115 @@ def path_band_entry(step_deg: float, U: float, params) -> float:
     return outside[-1] if outside else 0.0
 
 
-def limits_section(env, out: Path) -> list[str]:
-    """What keeps the best configuration from its targets, measured."""
+def best_planner():
+    """The planner's parameters of the recommended controller, as its scenario file sets them."""
+    import json
     from components.planner import PlannerParameters
-    from components.smc import SMCParameters
+    doc = json.loads(nominal_system(BEST).read_text())
+    ref = next(c for c in doc["components"] if c["name"] == "reference")["parameters"]
+    return PlannerParameters(**{k: v for k, v in ref.items() if k in ("authority_margin", "jerk_margin")})
+
+
+def limits_section(env, out: Path) -> list[str]:
+    """What keeps the recommended controller from its targets: the physics or the controller, measured."""
+    from dataclasses import replace
     part = env[env["controller"] == BEST]
     if not len(part):
         return []
-    chosen, free = PlannerParameters(), PlannerParameters(authority_margin=1.0, jerk_margin=1.0)
+    chosen = best_planner()
+    free = replace(chosen, authority_margin=1.0, jerk_margin=1.0)
     path = np.array([path_band_entry(r.step_deg, r.U, chosen) / r.bound_s for r in part.itertuples()])
     ideal = np.array([path_band_entry(r.step_deg, r.U, free) / r.bound_s for r in part.itertuples()])
+    aim = np.array([stop_on_target_ratio(r.step_deg) for r in part.itertuples()])
     loop = part["ratio"].to_numpy(dtype=float)
     lines = ["### What limits it", "",
-             f"- **The margins.** The planned path alone, before any closed loop, enters the 1° band at a median "
-             f"{np.median(path):.3f} × the bound (worst {path.max():.3f}); with no margins (k_a = k_j = 1) it would be "
-             f"{np.median(ideal):.3f} × (the rest: the plan aims at the target, not at the band's edge, and ignores the "
-             f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. The "
-             f"margins are what the SMC needs to reject the disturbance and the model error: at k_a = 1 it has nothing left.",
-             ""]
-    over = part[part["step.overshoot_pct"] > TARGETS["envelope_overshoot_pct"]]
-    if len(over):
-        over_deg = over["step.overshoot_pct"] / 100.0 * over["step_deg"]
-        half_ripple = over["step.steady_p2p_deg"] / 2.0
-        smc = SMCParameters()
-        lines += [f"- **The disturbance ripple.** The {len(over)} cells over {TARGETS['envelope_overshoot_pct']:g} % overshoot "
-                  f"are all steps of {', '.join(f'{s:g}°' for s in sorted(set(over['step_deg'])))}: their overshoot, "
-                  f"{over_deg.min():.2f}-{over_deg.max():.2f}°, is the steady ripple the boundary-layer SMC leaves under "
-                  f"the 1 N·m disturbance (half its peak to peak in the same cells: {half_ripple.min():.2f}-"
-                  f"{half_ripple.max():.2f}°), e ≈ A_d φ / (K |jω + λ|) with φ = {smc.phi:g} rad/s, K = "
-                  f"{smc.K_factor:g} τ̂max(U), λ = {smc.lam:g}/s. It is the same for every SMC configuration and "
-                  "no reference can remove it; 2 % of a 10° step is 0.2°.", ""]
+             f"- **Stopping on the target, and the margins: the controller's choice, not the physics.** The bound "
+             f"may stop anywhere in the band, so it brakes inside it and ends at the band's far edge; a turn that stops "
+             f"on its target enters the band later by itself: for an ideal double integrator by "
+             f"{aim.min():.3f}-{aim.max():.3f} × (median {np.median(aim):.3f}; the most for the 10° steps). The planned "
+             f"path alone, before any closed loop, enters the band at a median {np.median(path):.3f} × the bound "
+             f"(worst {path.max():.3f}) with its margins k_a = {chosen.authority_margin:g}, k_j = {chosen.jerk_margin:g}; "
+             f"with none (k_a = k_j = 1) it would be {np.median(ideal):.3f} × (the rest: stopping on the target and the "
+             f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. "
+             "A target of 1.05 × the bound is therefore out of reach of any controller that stops on its target "
+             "with margins; k_j above 0.6 was measured to overshoot the small steps (32 % on 10° at 1.6 m/s with "
+             "k_j = 0.8), k_a above 0.95 leaves the SMC nothing for the disturbance.", ""]
     r = rows(out, "uncertainty", BEST)
-    if r is not None and len(r) and "turn.settling_1deg_s" in r:
+    if r is not None and len(r) and "turn.band_held" in r:
         fail = failed(r)
         if fail.any():
             f = r[fail]
-            lines += [f"- **Large, slow disturbances.** The Monte Carlo's {int(fail.sum())} failures have A_d "
-                      f"{f['A_d'].min():.2f}-{f['A_d'].max():.2f} N·m (median {f['A_d'].median():.2f}; over all cases "
-                      f"{r['A_d'].median():.2f}) and periods {f['T_d'].min():.1f}-{f['T_d'].max():.1f} s (median "
-                      f"{f['T_d'].median():.1f}): the same ripple, now wider than the 1° band (steady peak to peak "
-                      f"{f['turn.steady_p2p_deg'].median():.2f}° median in them), mostly where the plant's authority "
-                      f"is low (N_uud scale median {f['N_uud_scale'].median():.2f}). Every SMC-CA variant fails "
-                      "the same cases: the ripple is the SMC's, whatever reference it tracks.", ""]
+            weak = np.minimum(authority(f, 0.4), authority(f, 0.8)) < f["A_d"].to_numpy()
+            lines += [f"- **The Monte Carlo's {int(fail.sum())} failures.** In {int(weak.sum())} of them the plant's "
+                      "own authority τmax(U) at one of the scenario's speeds is below the disturbance's amplitude "
+                      "(the physics: no controller can hold the heading there); the other "
+                      f"{int((~weak).sum())} are the controller's (A_d {f['A_d'].min():.2f}-{f['A_d'].max():.2f} N·m, "
+                      f"steady peak to peak {f['turn.steady_p2p_deg'].median():.2f}° median).", ""]
+        else:
+            lines += ["- **The Monte Carlo holds everywhere.** No case of the box fails: the disturbance observer "
+                      "removes the slow disturbance that the boundary layer alone left as a ripple wider than the "
+                      f"band (steady peak to peak p99 {r['turn.steady_p2p_deg'].quantile(0.99):.2f}°, max "
+                      f"{r['turn.steady_p2p_deg'].max():.2f}°).", ""]
         from scipy.stats import spearmanr
         over = r["turn.overshoot_pct"].to_numpy(dtype=float)
         ok = np.isfinite(over)
         rho = spearmanr(r.loc[ok, "m33_scale"], over[ok]).statistic
         heavy = r["m33_scale"] > 1.15
+        planned = rows(out, "uncertainty", "smc-ca-planned")
+        before = (f" (the planned reference without the governor: p99 {percentile(planned['turn.overshoot_pct'], 99):.1f} %)"
+                  if planned is not None and len(planned) else "")
         lines += [f"- **A heavier vehicle than its model.** The turn's overshoot has a p99 of "
-                  f"{percentile(over, 99):.1f} % (median {np.nanmedian(over):.2f} %); its rank correlation with "
-                  f"m33's scale is {rho:+.2f}, and with m33 more than 15 % over the model the median overshoot is "
-                  f"{np.nanmedian(over[heavy]):.1f} % against {np.nanmedian(over[~heavy]):.1f} % otherwise. The path "
-                  "asks for 90 % of the nominal authority: a hull that needs more moment for the same "
-                  "acceleration cannot follow it and overshoots at the stop (tests/test_robustness.py pins this "
-                  "down at ±25 % of m33). A margin that covers the box's m33 error, k_a ≤ 1/1.3, would cost about "
-                  "8 % of the turn time everywhere.", ""]
+                  f"{percentile(over, 99):.2f} %{before}, median {np.nanmedian(over):.2f} %; with m33 more than 15 % "
+                  f"over the model the median is {np.nanmedian(over[heavy]):.2f} % against "
+                  f"{np.nanmedian(over[~heavy]):.2f} % otherwise (rank correlation with m33's scale {rho:+.2f}). The "
+                  "governor measures the hull's shortfall from the heading's lag behind the path while it speeds up and "
+                  "slows the path's clock to match, so that braking asks the same share of the authority.", ""]
+    return lines
+
+
+def margin_section(out: Path, save, plt) -> list[str]:
+    """The box grown until the controllers fail, beside where the plant's authority falls below A_d."""
+    import json
+    found = {c: rows(out, "margin", c) for c in RUNS["margin"]}
+    found = {c: r for c, r in found.items() if r is not None and len(r)}
+    if not found:
+        return []
+    doc = json.loads(campaign_file("margin", next(iter(found))).read_text())
+    levels = doc["factors"]["growth"]["values"]
+    lines = ["## The margin: the box grown until something fails", "",
+             f"`ssp/campaigns/margin-<controller>.json`: scenario 3 with the six plant scales drawn in ±(30 + 20 g) % "
+             f"and A_d in [0, 2 + 2 g] N·m, for g = {', '.join(f'{g:g}' for g in levels)} (±30 % and 2 N·m is the "
+             f"Monte Carlo's box, ±50 % and 4 N·m the largest), {doc['design']['samples']} Latin-hypercube cases, "
+             f"{doc['design']['samples'] // len(levels)} per level. Physics-limited: the plant's own τmax(U) at "
+             "0.4 or 0.8 m/s below A_d.", ""]
+    fig, ax = plt.subplots(figsize=(6.5, 3.4))
+    width = [30 + 20 * g for g in levels]
+    table = ["| box (scales ±, A_d max) | " + " | ".join(f"±{w:g} %, {2 + 2 * g:g} N·m" for w, g in zip(width, levels)) + " |",
+             "| --- |" + " ---: |" * len(levels)]
+    physics = None
+    for c, r in found.items():
+        scales = {n: 1 + (0.3 + 0.2 * r["growth"]) * r[f"u_{n}"] for n in ("N_uud", "b0", "alpha")}
+        frame = r.assign(N_uud_scale=scales["N_uud"], b0_scale=scales["b0"], alpha_scale=scales["alpha"],
+                         A_d=(2 + 2 * r["growth"]) * r["a_d"])
+        weak = np.minimum(authority(frame, 0.4), authority(frame, 0.8)) < frame["A_d"].to_numpy()
+        bad = failed(r).to_numpy()
+        share = [float(bad[r["growth"] == g].mean()) for g in levels]
+        ax.plot(width, [100 * x for x in share], marker="o", label=f"{CONTROLLERS[c]} fails")
+        table.append(f"| {CONTROLLERS[c]}: cases that fail | " +
+                     " | ".join(f"{int(bad[r['growth'] == g].sum())} of {int((r['growth'] == g).sum())}" for g in levels) + " |")
+        table.append(f"| {CONTROLLERS[c]}: failures not physics-limited | " +
+                     " | ".join(str(int((bad & ~weak)[r['growth'] == g].sum())) for g in levels) + " |")
+        physics = [float(weak[r["growth"] == g].mean()) for g in levels]
+        first = next((w for w, x in zip(width, share) if x > 0), None)
+        lines.append(f"- {CONTROLLERS[c]}: the first failures at ±{first:g} %" if first is not None
+                     else f"- {CONTROLLERS[c]}: no failure up to ±{width[-1]:g} % and {2 + 2 * levels[-1]:g} N·m")
+    table.append("| τmax(U) < A_d (physics-limited) | " + " | ".join(f"{100 * x:.0f} %" for x in physics) + " |")
+    ax.plot(width, [100 * x for x in physics], "k--", label="τmax(U) < A_d (physics)")
+    ax.set(xlabel="box: scales ± (%), A_d up to 2 + 2 g N·m", ylabel="cases (%)",
+           title="where the first failures appear as the box grows")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    lines += [""] + save(fig, "margin", "failures as the box grows") + table + [""]
     return lines
 
 
@@ -463,8 +602,11 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
               f"allocator keep the nominal model. {n_cases} cases per controller: a Saltelli design of "
               f"{doc['design']['samples']} base points (SALib), whose every case is also a uniform draw, so that the "
               "same rows give the percentiles and the Sobol' indices. `ssp/campaigns/uncertainty-<controller>.json`.", "",
-              f"A case fails when a step never settles, the heading ends more than {DIVERGED_DEG:g}° off, or the run "
-              "faults. The nominal column is the controller on the nominal plant.", "",
+              f"A case fails when a step does not hold the 1° band: it never settles with the 5 s hold, or it is not "
+              f"inside the band for a whole disturbance period at its window's end (a ripple wider than the band); "
+              f"or the heading ends more than {DIVERGED_DEG:g}° off, or the run faults. The nominal column is the "
+              "controller on the nominal plant. PID-CA and SMC rudder-only, which already fail to hold the band on the "
+              "nominal envelope, and the reference model, superseded by the planned reference, are not in the Monte Carlo.", "",
               "| controller | failures | nominal turn (s) | turn settling p50 / p95 / p99 / max (s) | p99 / nominal | "
               "first step p99 (s) | turn overshoot p99 (%) | ripple p50 / p99 (°) |",
               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -477,6 +619,7 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         first = percentile(r["first.settling_1deg_s"], 99)
         settled = turn[np.isfinite(turn)]
         stats[c] = {"failures": int(fail.sum()), "cases": len(r), "p99": float(q[2]), "nominal": nominal[c].turn_s,
+                    "overshoot_p99": float(percentile(r["turn.overshoot_pct"], 99)),
                     "p99_settled": float(percentile(settled, 99)) if len(settled) else math.inf}
         lines.append(f"| {CONTROLLERS[c]} | {int(fail.sum())} of {len(r)} | {_f(nominal[c].turn_s)} | "
                      + " / ".join(_f(float(x)) for x in q) + f" | {_f(float(q[2]) / nominal[c].turn_s)} | {_f(float(first))} | "

@@ -131,7 +131,7 @@ UNCERTAINTY_BASE_POINTS = 128   # Saltelli: 128 (9 + 2) = 1408 cases per control
 # (so +-30 % to +-50 %) and the disturbance's amplitude up to 2 + 2 g N.m (2 to 4); each case draws a
 # point of the unit box (u in [-1, 1], a in [0, 1]) and the level scales it.
 MARGIN_GROWTH = [0.0, 0.25, 0.5, 0.75, 1.0]
-MARGIN_CASES = 400   # a Latin hypercube: 80 cases per level
+MARGIN_CASES = 250   # a Latin hypercube: 50 cases per level
 MARGIN_SCALES = {"m33": "plant.I_z", "N_ur": "plant.N_ur", "N_rr": "plant.N_rr", "N_uud": "plant.Nprime_delta",
                  "b0": "plant.b0", "alpha": "plant.alpha"}
 MARGIN_CONTROLLERS = ("smc-ca", "best")
@@ -176,6 +176,19 @@ def envelope(controller: str) -> dict:
     }
 
 
+CALM_CONTROLLERS = ("smc-ca", "smc-ca-planned", "best")
+
+
+def envelope_calm(controller: str) -> dict:
+    """The envelope without the disturbance (A_d = 0), against the calm bound."""
+    doc = envelope(controller)
+    doc.update(name=f"envelope-calm-{controller}",
+               description="The speed envelope without the disturbance: one heading step from rest at constant "
+                           "speed, A_d = 0; docs/robustness.md.",
+               set={**doc["set"], "plant.A_d": "0"})
+    return doc
+
+
 def uncertainty(controller: str) -> dict:
     return {
         "name": f"uncertainty-{controller}",
@@ -201,6 +214,8 @@ def files() -> dict[str, str]:
     for controller in CONTROLLERS:
         out[f"campaigns/envelope-{controller}.json"] = json.dumps(envelope(controller), indent=2) + "\n"
         out[f"campaigns/uncertainty-{controller}.json"] = json.dumps(uncertainty(controller), indent=2) + "\n"
+    for controller in CALM_CONTROLLERS:
+        out[f"campaigns/envelope-calm-{controller}.json"] = json.dumps(envelope_calm(controller), indent=2) + "\n"
     for controller in MARGIN_CONTROLLERS:
         out[f"campaigns/margin-{controller}.json"] = json.dumps(margin(controller), indent=2) + "\n"
     return out

@@ -39,9 +39,18 @@ def test_the_bound_grows_with_the_step():
 
 def test_no_controller_settles_faster_than_the_bound():
     bound = minimum_settling_time(STEP, 0.4, disturbance=True, disturbance_time0=30.0).time_s
-    for name in ("scenario3", "scenario3_refmodel", "scenario3_rudder", "scenario3_pid"):
+    settled = {}
+    for name in ("scenario3", "scenario3_refmodel", "scenario3_planned", "scenario3_best", "scenario3_rudder",
+                 "scenario3_pid"):
         result = orchestrator.simulate(ROOT / "ssp" / f"{name}.json")
-        settle = result_metrics(result, WINDOWS["scenario3"]).settling_1deg_s
-        assert bound <= settle, (name, bound, settle)
+        settled[name] = result_metrics(result, WINDOWS["scenario3"]).settling_1deg_s
+    # PID never holds the 1 deg band (its ripple is wider): it cannot beat the bound, and is not
+    # counted; every other controller settles, and none faster than the bound
+    assert settled.pop("scenario3_pid") == math.inf
+    for name, settle in settled.items():
+        assert math.isfinite(settle) and bound <= settle, (name, bound, settle)
+    # the tightest: the recommended controller, within 10 % of the bound
+    closest = min(settled, key=settled.get)
+    assert closest in ("scenario3_best", "scenario3_planned") and settled[closest] <= 1.10 * bound, settled
     # and the real actuators and damping cost time against the ideal bang-bang figure
     assert bound > 2 * math.sqrt(VehicleModel().m33 * STEP / VehicleModel().tau_max(0.4))

@@ -72,8 +72,12 @@ def test_s3_settles_within_10_s_and_the_rudder_alone_takes_1_3_times_as_long(log
 def test_s3_with_the_reference_model_approaches_the_bang_bang_bound_without_chattering(logs):
     ca = run_metrics(logs["scenario3"], paper.WINDOWS["scenario3"])
     ref = run_metrics(logs["scenario3_refmodel"], paper.WINDOWS["scenario3"])
-    bound = 2 * math.sqrt(50.0 * math.radians(90) / (15.1 * 0.16 * math.radians(30) + 14 * math.exp(-0.64)))
+    # the bang-bang time of the nominal model (components.physics), the paper's "about 6 s"
+    from components.physics import VehicleModel, bang_bang_time
+    v = VehicleModel()
+    bound = bang_bang_time(v.m33, math.radians(90), v.tau_max(0.4))
     assert bound == pytest.approx(6.0, abs=0.05)
+    assert math.isfinite(ref.settling_1deg_s) and math.isfinite(ca.settling_1deg_s)
     assert bound <= ref.settling_1deg_s < 0.8 * ca.settling_1deg_s
     assert ref.overshoot_pct <= 2.0
     assert ref.tv_rudder <= 1.2 * ca.tv_rudder and ref.tv_bow <= 1.2 * ca.tv_bow

@@ -11,7 +11,8 @@ import pytest
 from auv_study import envelope_bounds, robustness
 from orchestrator import campaigns
 
-SPEEDS, STEPS = [0.2, 1.6], [90]
+SPEEDS, STEPS = [0.2, 1.6], [10, 90]
+NEVER = math.inf  # a settling time that never happened: the heading did not hold the band
 
 
 def small_campaign(tmp, kind: str, controller: str, **changes):
@@ -30,7 +31,7 @@ def envelope(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("envelope")
     factors = {"U": {"values": SPEEDS}, "step_deg": {"values": STEPS}}
     rows = {}
-    for c in ("smc-ca", "smc-rudder", "pid-ca", "smc-ca-planned"):
+    for c in ("smc-ca", "smc-rudder", "pid-ca", "smc-ca-planned", "best"):
         campaign = small_campaign(tmp, "envelope", c, factors=factors)
         campaigns.run(campaign, tmp / c, workers=2, progress=False, announce=lambda *_: None)
         rows[c] = campaigns.read_rows(tmp / c).set_index(["U", "step_deg"])
@@ -45,29 +46,43 @@ def settle(rows, c, U, step=90):
 
 def test_allocation_matters_at_low_speed_and_stops_mattering_at_high_speed(envelope):
     rows, _ = envelope
-    # 0.2 m/s: the rudder has 1/64 of its 1.6 m/s authority and the bow thruster almost all of its own
-    low = settle(rows, "smc-rudder", 0.2) / settle(rows, "smc-ca", 0.2)
-    assert not math.isfinite(low) or low > 2.0, low
-    high = settle(rows, "smc-rudder", 1.6) / settle(rows, "smc-ca", 1.6)
-    assert abs(high - 1.0) < 0.05, high  # the bow thruster is gone: both are the rudder alone
+    # 0.2 m/s: the rudder has 1/64 of its 1.6 m/s authority and the bow thruster almost all of its own.
+    # SMC-CA settles; the rudder alone takes more than twice as long, or never holds the band (NEVER
+    # is larger than any finite multiple, so the comparison is the claim in both cases)
+    ca = settle(rows, "smc-ca", 0.2)
+    assert math.isfinite(ca), "SMC-CA must settle at 0.2 m/s"
+    assert settle(rows, "smc-rudder", 0.2) > 2.0 * ca
+    # 1.6 m/s: the bow thruster is gone, both are the rudder alone: equal within 5 %, both finite
+    ca, rudder = settle(rows, "smc-ca", 1.6), settle(rows, "smc-rudder", 1.6)
+    assert math.isfinite(ca) and math.isfinite(rudder)
+    assert abs(rudder / ca - 1.0) < 0.05, rudder / ca
 
 
-def test_no_controller_beats_the_bound_and_the_planned_reference_stays_near_it(envelope):
+def test_no_controller_beats_the_bound_and_the_recommended_one_stays_near_it(envelope):
     rows, bounds = envelope
     for (U, step), bound in bounds.items():
+        assert math.isfinite(bound), (U, step)
         for c in rows:
+            # a controller that never holds the band (PID) cannot beat the bound: NEVER > bound
             assert settle(rows, c, U, step) >= bound, (c, U, step)
-        planned = settle(rows, "smc-ca-planned", U, step)
-        assert planned <= robustness.TARGETS["envelope_worst_ratio"] * bound, (U, step, planned / bound)
-        assert planned < settle(rows, "smc-ca", U, step)
-        assert rows["smc-ca-planned"].loc[(U, step), "step.overshoot_pct"] <= 2.0
+        for c in ("smc-ca-planned", "best"):
+            t = settle(rows, c, U, step)
+            assert math.isfinite(t), (c, U, step)
+            assert t <= robustness.CLAIMS["envelope_worst_ratio"] * bound, (c, U, step, t / bound)
+            assert t < settle(rows, "smc-ca", U, step), (c, U, step)  # SMC-CA's is finite here (below)
+            assert rows[c].loc[(U, step), "step.overshoot_pct"] <= 2.0, (c, U, step)
+        assert math.isfinite(settle(rows, "smc-ca", U, step)), (U, step)
+    # the grid holds the full envelope's worst cell (10 deg at 1.6 m/s, docs/robustness.md), where
+    # the claim is tightest
+    assert (1.6, 10) in bounds
 
 
 def test_pid_never_holds_the_one_degree_band(envelope):
     rows, _ = envelope
     for U in SPEEDS:
         cell = rows["pid-ca"].loc[(U, 90)]
-        assert not math.isfinite(cell["step.settling_1deg_s"]) and cell["step.steady_p2p_deg"] > 2.0, U
+        assert cell["step.settling_1deg_s"] == NEVER and cell["step.band_held"] == 0.0, U
+        assert cell["step.steady_p2p_deg"] > 2.0, U  # its ripple is wider than the band
 
 
 @pytest.fixture(scope="module")
@@ -91,23 +106,53 @@ def test_below_one_newton_metre_of_disturbance_no_controller_fails(uncertainty):
         assert not robustness.failed(r).any(), c
 
 
-def test_the_planned_reference_wins_unless_the_vehicle_is_heavier_than_its_model(tmp_path):
+def test_the_planned_reference_wins_unless_the_vehicle_is_heavier_than_its_model_and_the_governor_fixes_it(tmp_path):
     # The path asks for 90 % of the nominal authority: a lighter hull follows it with room to spare,
-    # a 25 % heavier one cannot (it needs 1.25 x the moment for the same acceleration) and overshoots.
+    # a 25 % heavier one cannot (it needs 1.25 x the moment for the same acceleration) and overshoots;
+    # the recommended controller's governor slows the path until the hull keeps up.
     doc = json.loads(robustness.campaign_file("uncertainty", "smc-ca").read_text())
     factors = {f: {"values": [1.0]} for f in doc["factors"] if f.endswith("_scale")}
     factors.update(m33_scale={"values": [0.85, 1.25]}, A_d={"values": [1.0]}, T_d={"values": [8.0]},
                    phase_d={"values": [0.0]})
     turn = {}
-    for c in ("smc-ca", "smc-ca-planned"):
+    for c in ("smc-ca", "smc-ca-planned", "best"):
         campaign = small_campaign(tmp_path, "uncertainty", c, factors=factors, design={"type": "grid"})
         campaigns.run(campaign, tmp_path / c, workers=2, progress=False, announce=lambda *_: None)
         turn[c] = campaigns.read_rows(tmp_path / c).set_index("m33_scale")
+    for c in turn:
+        for m in (0.85, 1.25):
+            assert math.isfinite(turn[c].loc[m, "turn.settling_1deg_s"]), (c, m)
     light, heavy = turn["smc-ca-planned"].loc[0.85], turn["smc-ca-planned"].loc[1.25]
     assert light["turn.settling_1deg_s"] < 0.85 * turn["smc-ca"].loc[0.85, "turn.settling_1deg_s"]
     assert light["turn.overshoot_pct"] < 2.0
     assert heavy["turn.overshoot_pct"] > 2.0 * turn["smc-ca"].loc[1.25, "turn.overshoot_pct"]
     assert heavy["turn.settling_1deg_s"] > light["turn.settling_1deg_s"] * 1.2
+    governed = turn["best"].loc[1.25]
+    assert governed["turn.overshoot_pct"] < min(2.0, 0.5 * heavy["turn.overshoot_pct"])
+    assert governed["turn.settling_1deg_s"] < heavy["turn.settling_1deg_s"]
+
+
+def test_the_recommended_controller_holds_the_band_in_the_weak_corners_where_the_papers_law_fails(tmp_path):
+    # The box's corners with the least authority (rudder and bow thruster at 0.7 of the model, the
+    # bow's decay at 1.3), a hull 30 % lighter or heavier, the largest and slowest disturbance
+    # (2 N.m, 16 s), two phases: the boundary layer's ripple is widest here.
+    doc = json.loads(robustness.campaign_file("uncertainty", "smc-ca").read_text())
+    factors = {f: {"values": [1.0]} for f in doc["factors"] if f.endswith("_scale")}
+    factors.update(N_uud_scale={"values": [0.7]}, b0_scale={"values": [0.7]}, alpha_scale={"values": [1.3]},
+                   m33_scale={"values": [0.7, 1.3]}, A_d={"values": [2.0]}, T_d={"values": [16.0]},
+                   phase_d={"values": [0.0, math.pi]})
+    rows = {}
+    for c in ("smc-ca", "best"):
+        campaign = small_campaign(tmp_path, "uncertainty", c, factors=factors, design={"type": "grid"})
+        campaigns.run(campaign, tmp_path / c, workers=2, progress=False, announce=lambda *_: None)
+        rows[c] = campaigns.read_rows(tmp_path / c)
+    best = rows["best"]
+    assert len(best) == 4 and (best["status"] == "ok").all()
+    assert not robustness.failed(best).any(), best[["m33_scale", "phase_d", "turn.steady_p2p_deg"]]
+    assert (best["turn.steady_p2p_deg"] <= 2.0).all() and (best["turn.overshoot_pct"] <= 5.0).all()
+    # the same corners defeat the paper's law: its ripple is wider than the band
+    assert robustness.failed(rows["smc-ca"]).any()
+    assert rows["smc-ca"]["turn.steady_p2p_deg"].max() > 2.0
 
 
 def test_sobol_indices_of_an_analytic_function_from_a_saltelli_design():
