@@ -13,7 +13,19 @@ from pathlib import Path
 from .api import check, load, simulate
 from .errors import InvalidSystem, Problems
 from .master.result import EXIT_FAILED, EXIT_INVALID
+from .campaigns.design import DEFAULT_MAX_CASES
 from .systems import parse_assignment
+
+
+def _positive_int(text: str) -> int:
+    """An argparse type: a whole number >= 1 (its error names what is valid)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: valid is a whole number >= 1") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value}: valid is a whole number >= 1")
+    return value
 
 
 def _print_problems(problems: Problems) -> None:
@@ -179,7 +191,7 @@ def cmd_export_container(args) -> int:
 def cmd_campaign_validate(args) -> int:
     from . import campaigns
     try:
-        c = campaigns.load(args.file)
+        c = campaigns.load(args.file, max_cases=args.max_cases)
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
@@ -192,7 +204,7 @@ def cmd_campaign_validate(args) -> int:
 def cmd_campaign_run(args) -> int:
     from . import campaigns
     try:
-        c = campaigns.load(args.file)
+        c = campaigns.load(args.file, max_cases=args.max_cases)
         summary = campaigns.run(c, Path(args.output), workers=args.workers, scheduler=args.scheduler,
                                 resume=args.resume, announce=lambda text: print(text, file=sys.stderr))
     except InvalidSystem as err:
@@ -212,9 +224,10 @@ def cmd_campaign_run(args) -> int:
 
 def _on_campaign_dir(args, describe) -> int:
     """``describe(DIR)``'s text printed; a folder that holds no campaign is exit 2."""
+    from .campaigns import CampaignError
     try:
         print(describe(Path(args.dir)))
-    except FileNotFoundError as err:
+    except (FileNotFoundError, CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID
     return 0
@@ -237,7 +250,7 @@ def cmd_campaign_rerun(args) -> int:
     try:
         record, _ = load_dir(Path(args.dir))
         c = campaigns.load(record["file"], check_cases=False)
-    except (FileNotFoundError, InvalidSystem) as err:
+    except (FileNotFoundError, InvalidSystem, campaigns.CampaignError) as err:
         if isinstance(err, InvalidSystem):
             _print_problems(err.problems)
         else:
@@ -248,8 +261,12 @@ def cmd_campaign_rerun(args) -> int:
         print(f"error: no case {args.case!r} in {args.dir}: give its index (0..{len(c.cases) - 1}) or its hash",
               file=sys.stderr)
         return EXIT_INVALID
-    result = simulate(c.system.with_parameters(case.parameters), output=Path(args.output),
-                      record=signals(c.metrics), progress=True, handle_signals=True)
+    try:
+        result = simulate(c.system.with_parameters(case.parameters), output=Path(args.output),
+                          record=signals(c.metrics), progress=True, handle_signals=True)
+    except InvalidSystem as err:  # an output that is a folder, an input, a foreign file
+        _print_problems(err.problems)
+        return EXIT_INVALID
     for name, value in compute(result, c.metrics).items():
         print(f"  {name} = {value:.6g}")
     print(f"case {case.index} ({case.key}): {'completed' if result.completed else 'failed: ' + result.reason}, "
@@ -306,12 +323,15 @@ def parser() -> argparse.ArgumentParser:
     crun.add_argument("file", help="campaign file (ssp/campaigns/*.json)")
     crun.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory")
     where = crun.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, help="LocalCluster worker processes (default: the number of cores)")
+    where.add_argument("--workers", type=_positive_int, help="LocalCluster worker processes (default: the number of cores)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
     crun.add_argument("--resume", action="store_true", help="run only the cases missing, changed or failed in DIR")
     crun.set_defaults(func=cmd_campaign_run)
     cval = csub.add_parser("validate", help="check the file, the system and every case's parameters")
-    cval.add_argument("file")
+    cval.add_argument("file", help="campaign file (ssp/campaigns/*.json)")
+    for sp in (crun, cval):
+        sp.add_argument("--max-cases", type=_positive_int, default=DEFAULT_MAX_CASES, metavar="N",
+                        help=f"refuse a design of more than N cases (default {DEFAULT_MAX_CASES:,})")
     cval.set_defaults(func=cmd_campaign_validate)
     cst = csub.add_parser("status", help="counts by status, time used and left, slowest and failed cases")
     cst.add_argument("dir")

@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 DEFAULT_LEVELS = 5
+DEFAULT_MAX_CASES = 100_000  # a campaign above this is a mistake more often than a plan
 
 
 class DesignError(ValueError):
@@ -103,18 +104,33 @@ def factors(spec: dict) -> list[Factor]:
     return [Factor(name, f) for name, f in spec.items()]
 
 
-def cases(factor_list: list[Factor], design: dict) -> list[dict]:
-    """The factor values of every case, in index order."""
+def count(factor_list: list[Factor], design: dict) -> int:
+    """How many cases the design makes, before making any."""
+    kind = design["type"]
+    if kind == "grid":
+        levels = design.get("levels", DEFAULT_LEVELS)
+        return math.prod(len(f.values) if f.kind == "values" else int(f.spec.get("levels", levels))
+                         for f in factor_list)
+    n = int(design.get("samples") or 0)
+    if kind == "saltelli":
+        d = len(factor_list)
+        return n * (2 * d + 2 if design.get("second_order", False) else d + 2)
+    return n
+
+
+def cases(factor_list: list[Factor], design: dict, max_cases: int = DEFAULT_MAX_CASES) -> list[dict]:
+    """The factor values of every case, in index order; refused above ``max_cases``."""
     kind = design["type"]
     seed = design.get("seed")
     d = len(factor_list)
+    total = count(factor_list, design)
+    if total > max_cases:
+        raise DesignError(f"$.design: the design makes {total} cases; at most {max_cases} "
+                          f"(raise the cap with --max-cases)")
     if kind == "grid":
         if "samples" in design:
             raise DesignError("$.design.samples: a grid's size is the product of its levels; use 'levels'")
         grid = [f.levels(design.get("levels", DEFAULT_LEVELS)) for f in factor_list]
-        total = math.prod(len(g) for g in grid)
-        if total > 10_000_000:
-            raise DesignError(f"$.design: the grid has {total} cases; at most 10,000,000")
         return [dict(zip((f.name for f in factor_list), combo)) for combo in itertools.product(*grid)]
     n = design.get("samples")
     if n is None:

@@ -1,7 +1,8 @@
 """A small safe evaluator for the campaign file's ``set`` expressions: arithmetic on numbers and
 factor names, parentheses, and a few named functions. Never Python's ``eval``: the text is parsed
 into a syntax tree and only the nodes below are evaluated; anything else is refused with the
-reason. Numbers are floats (an integer power cannot run away), results must be finite.
+reason. Numbers are floats, the functions' results too (an integer power cannot run away: a float
+power overflows at once), the tree at most MAX_DEPTH deep, results must be finite.
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ _BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.FloorDiv: operator.floordiv}
 _UNARY = {ast.UAdd: operator.pos, ast.USub: operator.neg}
 MAX_LENGTH = 1000
+MAX_DEPTH = 50  # nested operations; far beyond any formula, far below Python's recursion limit
 
 
 class ExpressionError(ValueError):
@@ -40,8 +42,10 @@ def evaluate(text: str, values: dict[str, float]) -> float:
         result = float(_eval(tree.body, values))
     except ExpressionError:
         raise
-    except (ZeroDivisionError, OverflowError, ValueError, TypeError) as err:
-        raise ExpressionError(f"{text!r} cannot be evaluated: {err}") from None
+    except OverflowError:
+        raise ExpressionError(f"{_short(text)} overflows: valid is a finite number (|x| < 1.8e308)") from None
+    except (ZeroDivisionError, ValueError, TypeError) as err:
+        raise ExpressionError(f"{_short(text)} cannot be evaluated: {err}") from None
     if not math.isfinite(result):
         raise ExpressionError(f"{text!r} = {result}: valid is a finite number")
     return result
@@ -54,6 +58,11 @@ def _parse(text: str) -> ast.Expression:
         tree = ast.parse(text, mode="eval")
     except (SyntaxError, ValueError) as err:
         raise ExpressionError(f"{text!r} is not an arithmetic expression: {err.msg if hasattr(err, 'msg') else err}") from None
+    except (RecursionError, MemoryError):
+        raise ExpressionError(f"{_short(text)} is nested too deeply: at most {MAX_DEPTH} levels") from None
+    depth = _depth(tree)
+    if depth > MAX_DEPTH:
+        raise ExpressionError(f"{_short(text)} is nested {depth} levels deep: at most {MAX_DEPTH}")
     for node in ast.walk(tree):
         if isinstance(node, (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Load, ast.Name, ast.Call)
                       + tuple(_BINARY) + tuple(_UNARY)):
@@ -70,6 +79,21 @@ def _parse(text: str) -> ast.Expression:
                 raise ExpressionError(f"{text!r}: {what}(...) is not allowed; functions: "
                                       f"{', '.join(sorted(FUNCTIONS))} (positional arguments)")
     return tree
+
+
+def _short(text: str) -> str:
+    return repr(text) if len(text) <= 60 else repr(text[:57] + "...")
+
+
+def _depth(tree) -> int:
+    """The deepest nesting of the tree's nodes, without recursion."""
+    deepest, stack = 0, [(tree, 1)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        stack.extend((child, d + 1) for child in ast.iter_child_nodes(node)
+                     if not isinstance(child, (ast.Load, ast.operator, ast.unaryop)))
+    return deepest
 
 
 def _eval(node, values):
@@ -89,7 +113,7 @@ def _eval(node, values):
     if isinstance(node, ast.UnaryOp):
         return _UNARY[type(node.op)](_eval(node.operand, values))
     if isinstance(node, ast.Call):
-        return FUNCTIONS[node.func.id](*[_eval(a, values) for a in node.args])
+        return float(FUNCTIONS[node.func.id](*[_eval(a, values) for a in node.args]))
     raise ExpressionError(f"{type(node).__name__} is not allowed")  # _parse let nothing else through
 
 

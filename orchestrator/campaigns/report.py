@@ -9,19 +9,23 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import CAMPAIGN_JSON, STATUSES, read_rows
-
-RESERVED = {"case", "index", "status", "reason", "wall_s", "worker", "run", "finished", "log", "steps", "loop_s"}
+from .runner import CAMPAIGN_JSON, STATUSES, read_record, read_rows
+from .spec import RESERVED_COLUMNS as RESERVED
 
 
 def load_dir(out_dir: Path):
+    """The record and rows of a campaign folder; FileNotFoundError if it holds none, CampaignError
+    naming the file if one is unreadable."""
     out_dir = Path(out_dir)
     record_file = out_dir / CAMPAIGN_JSON
-    if not record_file.is_file():
+    try:
+        is_record = record_file.is_file()
+    except (OSError, ValueError) as err:
+        raise FileNotFoundError(f"{str(out_dir)[:200]}: {err}") from None
+    if not is_record:
         raise FileNotFoundError(f"{out_dir}: no {CAMPAIGN_JSON}: not a campaign directory "
                                 f"(made by `python -m orchestrator campaign run FILE -o DIR`)")
-    record = json.loads(record_file.read_text())
-    return record, read_rows(out_dir)
+    return read_record(out_dir), read_rows(out_dir)
 
 
 def columns(record: dict, rows) -> tuple[list[str], list[str]]:

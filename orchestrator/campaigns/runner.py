@@ -123,8 +123,17 @@ def _all_rows(out_dir: Path):
     if (out_dir / RESULTS).is_file():
         files.append(out_dir / RESULTS)
     files += sorted((out_dir / PARTS).glob("*.parquet")) if (out_dir / PARTS).is_dir() else []
-    frames = [pd.read_parquet(f) for f in files]
+    frames = []
+    for f in files:
+        try:
+            frames.append(pd.read_parquet(f))
+        except Exception as err:  # ArrowInvalid, OSError: a truncated or foreign file
+            raise CampaignError(f"{f}: cannot read the rows ({type(err).__name__}: {str(err)[:120]}); move the "
+                                f"file away to run its cases again with --resume") from None
     frames = [f for f in frames if len(f)]
+    if frames and any("case" not in f or "finished" not in f for f in frames):
+        raise CampaignError(f"{out_dir}: a Parquet file there holds no campaign rows (no 'case' column); "
+                            f"give a folder of its own as -o")
     if not frames:
         return pd.DataFrame()
     rows = pd.concat(frames, ignore_index=True)
@@ -132,12 +141,27 @@ def _all_rows(out_dir: Path):
     return rows.sort_values("index").reset_index(drop=True)
 
 
+def read_record(out_dir: Path) -> dict:
+    """DIR/campaign.json, the run's record; CampaignError naming the file if it is not one."""
+    path = Path(out_dir) / CAMPAIGN_JSON
+    try:
+        record = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:
+        raise CampaignError(f"{path}: cannot read the campaign record ({type(err).__name__}: {str(err)[:120]})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("case_keys"), list) or "campaign" not in record:
+        raise CampaignError(f"{path}: not a campaign run's record (no case_keys): a campaign file, or a file of "
+                            f"another tool; give a folder of its own as -o")
+    return record
+
+
 def _current(out_dir: Path, rows):
     """Which rows belong to the campaign's current cases (campaign.json's keys): a case whose file,
     FMUs or parameters changed has a new key, and its earlier row is superseded."""
     try:
-        keys = set(json.loads((out_dir / CAMPAIGN_JSON).read_text())["case_keys"])
-    except (OSError, ValueError, KeyError):
+        keys = set(read_record(out_dir)["case_keys"])
+    except FileNotFoundError:
         return np.ones(len(rows), dtype=bool)
     return rows["case"].isin(keys).to_numpy() if len(rows) else np.ones(0, dtype=bool)
 
@@ -170,8 +194,16 @@ class _Writer:
         self.sequence += 1
         final = self.parts / f"run{self.run:03d}-{self.sequence:06d}.parquet"
         staged = final.with_suffix(".tmp")
-        frame.to_parquet(staged, index=False)
-        os.replace(staged, final)
+        try:
+            frame.to_parquet(staged, index=False)
+            os.replace(staged, final)
+        except OSError as err:  # a full disk, a folder gone: the rows written so far stay
+            try:
+                staged.unlink()
+            except OSError:
+                pass
+            raise CampaignError(f"{self.parts}: cannot write the rows ({err.strerror or err}); the rows written "
+                                f"before are kept: run again with --resume when it can be written") from None
         self.pending = []
 
 
@@ -209,19 +241,91 @@ def _row_base(campaign, case, run: int) -> dict:
 
 def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | None = None,
         resume: bool = False, progress: bool | None = None, announce=print) -> dict:
-    """Run the campaign's missing cases; returns counts by status. Ctrl-C stops cleanly."""
+    """Run the campaign's missing cases; returns counts by status. Ctrl-C stops cleanly; the output
+    folder is checked first and locked while the campaign runs."""
+    out_dir = Path(out_dir)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise CampaignError(f"workers = {workers!r}: valid is a whole number >= 1 (or None: one per core)")
+    _check_output(campaign, out_dir, resume)
+    with _OutputLock(out_dir):
+        return _run(campaign, out_dir, workers, scheduler, progress, announce)
+
+
+def _check_output(campaign, out_dir: Path, resume: bool) -> None:
+    """Refuse an output folder that is not, or cannot become, this campaign's own."""
+    shown = str(out_dir) if len(str(out_dir)) <= 200 else str(out_dir)[:197] + "..."
+    record = out_dir / CAMPAIGN_JSON
+    try:
+        if Path(campaign.path).resolve() == record.resolve():
+            raise CampaignError(f"{campaign.path} is the campaign file itself: {shown} keeps each run's record as "
+                                f"{CAMPAIGN_JSON}; give another -o (or rename the campaign file)")
+        if out_dir.is_symlink() and not out_dir.exists():
+            raise CampaignError(f"{shown}: a symbolic link to nothing; give a folder")
+        if out_dir.exists() and not out_dir.is_dir():
+            raise CampaignError(f"{shown} is not a folder; give a folder for the results")
+        if record.is_file():
+            read_record(out_dir)  # a record of ours, or refused
+            if not resume:
+                raise CampaignError(f"{shown} already holds a campaign: add --resume to run its missing cases, "
+                                    f"or give another -o")
+        elif out_dir.is_dir() and ((out_dir / RESULTS).exists() or (out_dir / PARTS).exists()):
+            raise CampaignError(f"{shown} holds {RESULTS} or {PARTS}/ but no {CAMPAIGN_JSON}: not a campaign folder "
+                                f"of ours; give another -o")
+        if (out_dir / LOGS).exists() and not (out_dir / LOGS).is_dir():
+            raise CampaignError(f"{shown}/{LOGS} is a file; the campaign keeps its logs in that folder: give "
+                                f"another -o")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / LOGS).mkdir(exist_ok=True)
+        probe = out_dir / f".write-test.{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except CampaignError:
+        raise
+    except (OSError, ValueError) as err:  # a path under a file, a name too long, /proc, read-only
+        raise CampaignError(f"{shown}: cannot be the results folder ({err.strerror if isinstance(err, OSError) and err.strerror else err})") from None
+
+
+class _OutputLock:
+    """One campaign run per output folder at a time: an flock on DIR/.campaign.lock, removed at the end."""
+
+    def __init__(self, out_dir: Path):
+        self.path = out_dir / ".campaign.lock"
+
+    def __enter__(self):
+        import fcntl
+        self.file = open(self.path, "a+")
+        try:
+            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.file.close()
+            raise CampaignError(f"{self.path.parent}: another campaign run is writing this folder; wait for it "
+                                f"or give another -o") from None
+        return self
+
+    def __exit__(self, *exc):
+        try:
+            self.path.unlink()
+        except OSError:
+            pass
+        self.file.close()
+        return False
+
+
+def _connect(scheduler: str):
+    from distributed import Client
+    try:
+        return Client(scheduler, timeout="10s")
+    except Exception as err:  # OSError, TimeoutError, ValueError of an address that is none
+        raise CampaignError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                            f"({type(err).__name__}: {str(err)[:120]}); valid is an address such as "
+                            f"tcp://host:8786 of a running scheduler") from None
+
+
+def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dict:
     import dask
     from distributed import Client, LocalCluster, as_completed
     from distributed.client import FutureCancelledError
 
-    out_dir = Path(out_dir)
-    if (out_dir / CAMPAIGN_JSON).is_file() and not resume:
-        raise CampaignError(f"{out_dir} already holds a campaign: add --resume to run its missing cases, "
-                            f"or give another -o")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CampaignError(f"{out_dir} is not a directory")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / LOGS).mkdir(exist_ok=True)
     existing = _all_rows(out_dir)
     done = set(existing.loc[existing["status"] == "ok", "case"]) if len(existing) else set()
     keys = {c.key for c in campaign.cases}
@@ -231,6 +335,7 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
                  f"superseded (kept in {SUPERSEDED})")
     run_number = int(existing["run"].max()) + 1 if len(existing) else 1
     todo = [c for c in campaign.cases if c.key not in done]
+    client = _connect(scheduler) if todo and scheduler else None  # before anything is written
     record = {**campaign.resolved(), "versions": versions(), "case_keys": [c.key for c in campaign.cases],
               "runs": run_number, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     staged = out_dir / (CAMPAIGN_JSON + ".tmp")
@@ -254,7 +359,7 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
     with dask.config.set({"distributed.scheduler.allowed-failures": campaign.retries,
                           "distributed.scheduler.worker-saturation": 1.0}):
         if scheduler:
-            client = Client(scheduler)
+            pass  # connected before the record was written
         else:
             import logging
             import signal
@@ -272,7 +377,7 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
             client = Client(cluster)
     writer = _Writer(out_dir, run_number)
     bar = None
-    interrupted = False
+    interrupted, write_error = False, None
     try:
         announce(f"{campaign.name}: {len(todo)} of {len(campaign.cases)} cases to run on "
                  f"{len(client.scheduler_info()['workers'])} workers; dashboard {client.dashboard_link}")
@@ -303,14 +408,21 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
                                    if killed else f"{type(err).__name__}: {err}"))
             row["finished"] = time.time()
             counts[row["status"]] += 1
-            writer.add(row)
+            try:
+                writer.add(row)
+            except CampaignError as err:
+                write_error = err
+                break
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=sum(v for k, v in counts.items() if k != "ok"), refresh=False)
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        writer.flush()
+        try:
+            writer.flush()
+        except CampaignError as err:
+            write_error = write_error or err
         if bar is not None:
             bar.close()
         try:
@@ -319,6 +431,8 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
                 cluster.close()
         except Exception:
             pass
+    if write_error is not None:
+        raise write_error
     total = fold(out_dir)
     summary = {"ran": sum(counts.values()), "cases": len(campaign.cases), "rows": total,
                "interrupted": interrupted, **counts}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -11,7 +12,7 @@ from pathlib import Path
 import jsonschema
 
 from ..errors import InvalidSystem, Problems
-from ..systems.load import json_path
+from ..systems.load import json_path, read_json
 from . import design as designs
 from . import expressions
 from . import metrics as metric_kinds
@@ -59,22 +60,60 @@ class Campaign:
                 "fmu_sha256": self.fmu_sha256}
 
 
-def load(path: str | Path, check_cases: bool = True, build: bool = True) -> Campaign:
-    """Read a campaign file; ``InvalidSystem`` (with every problem) if it cannot run."""
+# The columns every row has; a factor or a metric may not take one of these names.
+RESERVED_COLUMNS = ("case", "index", "run", "status", "reason", "steps", "loop_s", "log", "wall_s", "worker",
+                    "finished")
+# Counts that JSON may spell 4.0: taken as whole numbers.
+_WHOLE = {("design", "samples"), ("design", "seed"), ("design", "levels"), ("retries",)}
+
+
+def _non_finite(doc, where="$"):
+    """JSON paths of NaN and Infinity anywhere in the document (Python's json reads both)."""
+    stack, out = [(doc, where)], []
+    while stack:
+        node, at = stack.pop()
+        if isinstance(node, float) and not math.isfinite(node):
+            out.append(at)
+        elif isinstance(node, dict):
+            stack.extend((v, f"{at}.{k}") for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, f"{at}[{i}]") for i, v in enumerate(node))
+    return sorted(out)
+
+
+def _whole_numbers(doc: dict, problems: Problems) -> None:
+    """4.0 for 4 where a count is meant; 4.5 is an error naming the field."""
+    for keys in _WHOLE:
+        node = doc
+        for k in keys[:-1]:
+            node = node.get(k, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict) and isinstance(node.get(keys[-1]), float):
+            value = node[keys[-1]]
+            if value.is_integer():
+                node[keys[-1]] = int(value)
+            else:
+                problems.error("$." + ".".join(keys), f"{value!r}: valid is a whole number")
+    for name, spec in (doc.get("factors") or {}).items():
+        if isinstance(spec, dict) and isinstance(spec.get("levels"), float) and spec["levels"].is_integer():
+            spec["levels"] = int(spec["levels"])
+
+
+def load(path: str | Path, check_cases: bool = True, build: bool = True,
+         max_cases: int = designs.DEFAULT_MAX_CASES) -> Campaign:
+    """Read a campaign file; ``InvalidSystem`` (with every problem) if it cannot run. A design of
+    more than ``max_cases`` cases is refused before any case is made."""
     from ..api import check, load as load_system
     from ..records.mcap_logger import sha256_file
 
     path = Path(path)
     problems = Problems(path)
-    try:
-        text = path.read_text()
-        doc = json.loads(text)
-    except (OSError, UnicodeDecodeError) as err:
-        problems.error("$", f"cannot read the file: {err}")
-        problems.raise_if_any()
-    except json.JSONDecodeError as err:
-        problems.error(f"line {err.lineno} column {err.colno}", f"invalid JSON: {err.msg}")
-        problems.raise_if_any()
+    doc, _ = read_json(path, problems, "a campaign file")
+    for where in _non_finite(doc):
+        problems.error(where, "NaN or Infinity: valid is a finite number")
+    problems.raise_if_any()
+    if isinstance(doc, dict):
+        _whole_numbers(doc, problems)
+    problems.raise_if_any()
     validator = jsonschema.Draft202012Validator(schema())
     for err in sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path)):
         problems.error(json_path(err.absolute_path), _schema_message(err))
@@ -82,7 +121,7 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True) -> Camp
 
     try:
         factor_list = designs.factors(doc["factors"])
-        case_values = designs.cases(factor_list, doc["design"])
+        case_values = designs.cases(factor_list, doc["design"], max_cases)
     except designs.DesignError as err:
         problems.error(*_split(str(err)))
         problems.raise_if_any()
@@ -103,7 +142,11 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True) -> Camp
     recordable = {k for k, (t, c) in types.items() if c in ("input", "output", "local")
                   and t in ("Real", "Integer", "Boolean")}
     names = [f.name for f in factor_list]
-    setters = {}
+    for name in names:
+        if name in RESERVED_COLUMNS:
+            problems.error(f"$.factors.{name}", f"{name!r} is a column of every result row; name the factor "
+                           f"otherwise (reserved: {', '.join(RESERVED_COLUMNS)})")
+    setters, used = {}, set()
     for target, value in doc.get("set", {}).items():
         where = f"$.set.{target}"
         if target not in types:
@@ -118,6 +161,7 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True) -> Camp
             continue
         try:
             setters[target] = _setter(value, kind, names)
+            used |= _uses(value, kind)
         except expressions.ExpressionError as err:
             problems.error(where, str(err))
     metric_specs = doc.get("metrics", [])
@@ -125,6 +169,10 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True) -> Camp
     for i, spec in enumerate(metric_specs):
         if spec["name"] in seen:
             problems.error(f"$.metrics[{i}].name", f"metric name {spec['name']!r} is used twice")
+        taken = set(RESERVED_COLUMNS) | set(names) | set(doc.get("set", {}))
+        if spec["name"] in taken or spec["name"].split(".", 1)[0] in RESERVED_COLUMNS:
+            problems.error(f"$.metrics[{i}].name", f"{spec['name']!r} is already a column of the result rows "
+                           f"(a reserved column, a factor or a set target); name the metric otherwise")
         seen.add(spec["name"])
         try:
             metric_kinds.check(spec, f"$.metrics[{i}]", recordable)
@@ -146,8 +194,10 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True) -> Camp
                 params[target] = make(values)
             except expressions.ExpressionError as err:
                 problems.error(f"$.set.{target}", f"case {index} ({_show(values)}): {err}")
-        key = hashlib.sha256(json.dumps({**base, "parameters": params}, sort_keys=True, default=str)
-                             .encode()).hexdigest()[:16]
+        # A factor that no `set` uses (a replication) still makes its cases distinct.
+        unused = {n: v for n, v in values.items() if n not in used}
+        content = {**base, "parameters": params, **({"factors": unused} if unused else {})}
+        key = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
         campaign.cases.append(Case(index=index, key=key, factors=values, parameters=params))
         if len(problems.errors) > 20:
             break
@@ -188,6 +238,16 @@ def _setter(value, kind: str, factor_names: list[str]):
     if kind == "Boolean":
         return lambda values: bool(expressions.evaluate(value, _numeric(values)))
     return lambda values: expressions.evaluate(value, _numeric(values))
+
+
+def _uses(value, kind: str) -> set[str]:
+    """The factor names a set value reads."""
+    if isinstance(value, (bool, int, float)):
+        return set()
+    if kind == "String":
+        import re
+        return {m.strip() for m in re.findall(r"\{([^{}]*)\}", value)}
+    return expressions.names(value)
 
 
 def _numeric(values: dict) -> dict:

@@ -32,34 +32,72 @@ def json_path(parts) -> str:
     return out
 
 
-def load(path: str | Path) -> System:
-    """Read and schema-check a system file; raise ``InvalidSystem`` listing every error found."""
-    path = Path(path)
-    problems = Problems(path)
+MAX_FILE_BYTES = 16 * 1024 * 1024  # a system or campaign file is a few kB; more is not one
+
+
+class DuplicateKey(ValueError):
+    pass
+
+
+def _refuse_duplicates(pairs):
+    """json's object hook: a key given twice is an error, not a silent last-one-wins."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise DuplicateKey(key)
+        out[key] = value
+    return out
+
+
+def read_json(path: Path, problems: Problems, what: str = "a system file"):
+    """The JSON document of a regular file, or every reason it is not one recorded in ``problems``
+    (raised at once): not a regular file (a FIFO, a device), too large, not UTF-8, invalid JSON,
+    nested too deep, a key given twice in one object."""
     try:
         exists = path.is_file()
-    except (OSError, ValueError) as err:  # a NUL byte, a name too long
+        size = path.stat().st_size if exists else 0
+    except (OSError, ValueError) as err:  # a NUL byte, a name too long, a path under a file
         problems.error("$", f"cannot read the file: {err}")
         problems.raise_if_any()
     if not exists:
-        problems.error("$", "cannot read the file: no such file")
+        problems.error("$", "cannot read the file: no such file" if not path.exists() else
+                       "cannot read the file: not a regular file (a folder, a FIFO or a device)")
         problems.raise_if_any()
-    if path.suffix.lower() in (".ssp", ".ssd"):
-        from .ssp import load_ssp  # SSP 1.0 archives and descriptions
-        return load_ssp(path)
+    if size > MAX_FILE_BYTES:
+        problems.error("$", f"cannot read the file: {size} bytes; {what} is at most {MAX_FILE_BYTES} bytes")
+        problems.raise_if_any()
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as err:
         problems.error("$", f"cannot read the file: {err}")
         problems.raise_if_any()
     try:
-        doc = json.loads(text)
+        return json.loads(text, object_pairs_hook=_refuse_duplicates), text
     except json.JSONDecodeError as err:
         problems.error(f"line {err.lineno} column {err.colno}", f"invalid JSON: {err.msg}")
-        problems.raise_if_any()
+    except DuplicateKey as err:
+        problems.error("$", f"the key {str(err)!r} is given twice in one object; give each once")
     except RecursionError:
-        problems.error("$", "JSON nested too deep to read (a system file is a few levels deep)")
-        problems.raise_if_any()
+        problems.error("$", f"JSON nested too deep to read ({what} is a few levels deep)")
+    problems.raise_if_any()
+
+
+def load(path: str | Path) -> System:
+    """Read and schema-check a system file; raise ``InvalidSystem`` listing every error found."""
+    path = Path(path)
+    problems = Problems(path)
+    if path.suffix.lower() in (".ssp", ".ssd"):
+        try:
+            exists = path.is_file()
+        except (OSError, ValueError) as err:  # a NUL byte, a name too long
+            problems.error("$", f"cannot read the file: {err}")
+            problems.raise_if_any()
+        if not exists:
+            problems.error("$", "cannot read the file: no such file")
+            problems.raise_if_any()
+        from .ssp import load_ssp  # SSP 1.0 archives and descriptions
+        return load_ssp(path)
+    doc, text = read_json(path, problems)
     validator = jsonschema.Draft202012Validator(schema())
     for err in sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path)):
         problems.error(json_path(err.absolute_path), _schema_message(err))

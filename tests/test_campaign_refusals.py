@@ -1,0 +1,197 @@
+"""Campaign files, folders and command-line misuse (docs/reliability.md, "Campaigns"): each is one
+line on stderr naming the file or the field and what would be valid, exit 2, no traceback, and
+nothing of the user's clobbered."""
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+
+import pandas as pd
+import pytest
+
+from fmu_harness import ROOT
+from orchestrator import campaigns
+from orchestrator.campaigns import expressions
+from orchestrator.cli import main
+
+SYSTEM = ROOT / "ssp" / "scenario1.json"
+
+
+def campaign_doc(**changes) -> dict:
+    doc = {"name": "small", "system": str(SYSTEM), "stop_time": 1.0,
+           "factors": {"U": {"values": [0.3, 0.6]}}, "set": {"plant.U0": "U"},
+           "design": {"type": "grid"},
+           "metrics": [{"name": "psi_final", "kind": "final", "signal": "plant.psi"}], "keep_logs": "none"}
+    doc.update(changes)
+    return doc
+
+
+def write(folder, doc, name="study.json"):
+    path = folder / name
+    path.write_text(doc if isinstance(doc, str) else json.dumps(doc))
+    return path
+
+
+def refused(capsys, *argv) -> str:
+    code = main(list(map(str, argv)))
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err and err.strip(), err
+    return err
+
+
+@pytest.mark.parametrize("text, words", [
+    ("-" * 999 + "U", "levels deep: at most 50"),
+    ("(floor(10)**floor(9999))**floor(9999)", "overflows"),
+    ("floor(10)**400", "overflows"),
+    ("exp(1000)", "overflows"),
+])
+def test_the_evaluator_refuses_by_the_size_of_the_result_at_once(text, words):
+    started = time.monotonic()
+    with pytest.raises(expressions.ExpressionError, match=words):
+        expressions.evaluate(text, {"U": 1.0})
+    assert time.monotonic() - started < 1.0
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"design": {"type": "lhs", "samples": 4.5, "seed": 1}}, r"\$.design.samples: 4.5: valid is a whole number"),
+    ({"timeout_s": float("nan")}, r"\$.timeout_s: NaN or Infinity"),
+    ({"timeout_s": float("inf")}, r"\$.timeout_s: NaN or Infinity"),
+    ({"factors": {"case": {"values": [1, 2]}}, "set": {"plant.U0": "0.3 + 0 * case"}}, r"'case' is a column of every"),
+    ({"factors": {"index": {"values": [1, 2]}}, "set": {"plant.U0": "0.3 + 0 * index"}}, r"'index' is a column"),
+    ({"metrics": [{"name": "status", "kind": "final", "signal": "plant.psi"}]}, r"'status' is already a column"),
+    ({"metrics": [{"name": "U", "kind": "final", "signal": "plant.psi"}]}, r"'U' is already a column"),
+    ({"factors": {"x": {"low": 0, "high": 1}}, "set": {"plant.U0": "0.3 + 0 * x"},
+      "design": {"type": "saltelli", "samples": 4194304, "seed": 1}}, r"makes 12582912 cases; at most 100000"),
+])
+def test_bad_fields_are_refused_with_their_path(tmp_path, capsys, changes, words):
+    import re
+    err = refused(capsys, "campaign", "validate", write(tmp_path, campaign_doc(**changes)))
+    assert re.search(words, err), err
+
+
+def test_whole_numbers_written_with_a_decimal_point_are_taken(tmp_path):
+    doc = campaign_doc(factors={"U": {"low": 0.3, "high": 0.6}}, design={"type": "lhs", "samples": 4.0, "seed": 1.0})
+    assert len(campaigns.load(write(tmp_path, doc), check_cases=False).cases) == 4
+
+
+def test_a_key_given_twice_deep_files_and_files_that_are_not_files(tmp_path, capsys):
+    text = json.dumps(campaign_doc()).replace('"factors": {', '"factors": {"U": {"values": [9]}, ', 1)
+    assert refused(capsys, "campaign", "validate", write(tmp_path, text)).count("'U' is given twice")
+    deep = write(tmp_path, "[" * 100000 + "]" * 100000, "deep.json")
+    assert "nested too deep" in refused(capsys, "campaign", "validate", deep)
+    assert "not a regular file" in refused(capsys, "campaign", "validate", "/dev/zero")
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    assert "not a regular file" in refused(capsys, "campaign", "validate", fifo)
+    # the system loader refuses a duplicated key the same way
+    sys_text = SYSTEM.read_text().replace('"name": "scenario1",', '"name": "scenario1", "name": "twice",', 1)
+    (tmp_path / "fmus").mkdir()
+    assert "'name' is given twice" in refused(capsys, "validate", write(tmp_path, sys_text, "system.json"))
+
+
+def test_a_factor_no_set_uses_still_makes_distinct_cases_and_resume_runs_none_again(tmp_path):
+    doc = campaign_doc(factors={"U": {"values": [0.3, 0.6]}, "replica": {"values": [1, 2]}})
+    c = campaigns.load(write(tmp_path, doc))
+    assert len({k.key for k in c.cases}) == 4
+    out = tmp_path / "out"
+    assert campaigns.run(c, out, workers=1, progress=False, announce=lambda t: None)["ran"] == 4
+    assert len(campaigns.read_rows(out)) == 4
+    assert campaigns.run(c, out, workers=1, resume=True, progress=False, announce=lambda t: None)["ran"] == 0
+
+
+def test_the_campaign_file_is_never_overwritten_by_the_runs_record(tmp_path, capsys):
+    path = write(tmp_path, campaign_doc(), "campaign.json")
+    before = path.read_text()
+    for extra in ([], ["--resume"]):
+        err = refused(capsys, "campaign", "run", path, "-o", tmp_path, *extra)
+        assert "is the campaign file itself" in err
+    assert path.read_text() == before
+
+
+def test_output_folders_that_cannot_be_ours(tmp_path, capsys):
+    path = write(tmp_path, campaign_doc())
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    pd.DataFrame({"x": [1]}).to_parquet(foreign / "results.parquet")
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    (tmp_path / "a_file").write_text("x")
+    logs_file = tmp_path / "logs_is_a_file"
+    logs_file.mkdir()
+    (logs_file / "logs").write_text("x")
+    for out, words in [(foreign, "but no campaign.json"), (tmp_path / "dangling", "symbolic link to nothing"),
+                       (tmp_path / "a_file" / "below", "cannot be the results folder"),
+                       (tmp_path / ("x" * 300), "cannot be the results folder"),
+                       ("/proc/campaign", "cannot be the results folder"),
+                       (logs_file, "logs is a file")]:
+        assert words in refused(capsys, "campaign", "run", path, "-o", out), out
+    assert (foreign / "results.parquet").is_file() and not (tmp_path / "nowhere").exists()
+
+
+def test_corrupt_results_and_records_are_named_not_tracebacks(tmp_path, capsys):
+    path = write(tmp_path, campaign_doc())
+    out = tmp_path / "out"
+    campaigns.run(campaigns.load(path), out, workers=1, progress=False, announce=lambda t: None)
+    results = out / "results.parquet"
+    good = results.read_bytes()
+    results.write_bytes(good[: len(good) // 2])
+    for argv in (["campaign", "run", path, "-o", out, "--resume"], ["campaign", "status", out],
+                 ["campaign", "report", out], ["campaign", "rerun", out, "0", "-o", tmp_path / "c.mcap"]):
+        assert "results.parquet: cannot read the rows" in refused(capsys, *argv), argv
+    results.write_bytes(good)
+    (out / "campaign.json").write_text("{not json")
+    for argv in (["campaign", "status", out], ["campaign", "run", path, "-o", out, "--resume"]):
+        assert "campaign.json: cannot read the campaign record" in refused(capsys, *argv), argv
+
+
+def test_one_campaign_run_per_folder_at_a_time(tmp_path, capsys):
+    path = write(tmp_path, campaign_doc(stop_time=20.0, factors={"U": {"values": [0.3, 0.4, 0.5, 0.6]}}))
+    out = tmp_path / "out"
+    c = campaigns.load(path)
+    first = threading.Thread(target=campaigns.run, args=(c, out),
+                             kwargs={"workers": 1, "progress": False, "announce": lambda t: None})
+    first.start()
+    deadline = time.monotonic() + 60
+    while not (out / ".campaign.lock").exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    with pytest.raises(campaigns.CampaignError, match="another campaign run is writing"):
+        campaigns.run(c, out, workers=1, resume=True, progress=False, announce=lambda t: None)
+    first.join(timeout=120)
+    assert len(campaigns.read_rows(out)) == 4 and not (out / ".campaign.lock").exists()
+
+
+def test_a_full_disk_ends_the_campaign_with_one_line_and_the_rows_before_it(tmp_path, monkeypatch):
+    from orchestrator.campaigns import runner
+    path = write(tmp_path, campaign_doc(factors={"U": {"values": [0.3, 0.4, 0.5, 0.6]}}))
+    out = tmp_path / "out"
+    monkeypatch.setattr(runner, "FLUSH_ROWS", 1)
+    real, calls = pd.DataFrame.to_parquet, []
+
+    def full_after_two(self, where, *a, **k):
+        calls.append(where)
+        if len(calls) > 2 and str(where).endswith(".tmp") and "parts" in str(where):
+            raise OSError(28, "No space left on device")
+        return real(self, where, *a, **k)
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", full_after_two)
+    with pytest.raises(campaigns.CampaignError, match="No space left on device.*--resume"):
+        campaigns.run(campaigns.load(path), out, workers=1, progress=False, announce=lambda t: None)
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", real)
+    assert not list((out / "parts").glob("*.tmp"))
+    kept = campaigns.read_rows(out)
+    assert len(kept) == 2 and (kept["status"] == "ok").all()
+    assert campaigns.run(campaigns.load(path), out, workers=1, resume=True, progress=False,
+                         announce=lambda t: None)["ran"] == 2
+
+
+def test_workers_and_schedulers_that_are_none(tmp_path, capsys):
+    path = write(tmp_path, campaign_doc())
+    with pytest.raises(SystemExit) as stop:  # argparse's own refusal: exit 2, one usage line
+        main(["campaign", "run", str(path), "-o", str(tmp_path / "o"), "--workers", "-1"])
+    assert stop.value.code == 2 and "valid is a whole number >= 1" in capsys.readouterr().err
+    for address in ("tcp://127.0.0.1:9", "not an address"):
+        err = refused(capsys, "campaign", "run", path, "-o", tmp_path / "o2", "--scheduler", address)
+        assert "cannot reach a Dask scheduler" in err, err
+    with pytest.raises(campaigns.CampaignError, match="workers = 0"):
+        campaigns.run(campaigns.load(path), tmp_path / "o3", workers=0)
