@@ -24,6 +24,7 @@ _EXPORTS = {
     "System": "systems.model", "InvalidSystem": "errors", "RunFailed": "errors",
     "Result": "master.result", "Execution": "master.execution", "Observer": "master.observers",
     "Observable": "master.observers", "Recorder": "master.observers", "Manipulator": "master.manipulators",
+    "Endpoint": "systems.model",
 }
 __all__ = list(_EXPORTS)
 

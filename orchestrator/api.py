@@ -69,9 +69,12 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     """
     if not isinstance(system, System):
         system = _load(system)
+    _check_arguments(system, parameters, algorithm, record, observers, manipulators)
     system = system.with_parameters(parameters or {}).with_experiment(stop=stop_time, step=step,
                                                                        algorithm=algorithm)
     system = check(system, build=build)
+    manipulators = list(manipulators)
+    _check_against_fmus(system, record, manipulators)
     watchers: list[Observer] = []
     if output is not None:
         from .records.mcap_logger import McapLogger
@@ -100,6 +103,69 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
 
 
 TIMEOUT = "timeout"  # how a result's reason starts when the run hit its time limit
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+def _refuse(system: System, where: str, message: str) -> None:
+    from .errors import Problems
+    problems = Problems(system.path)
+    problems.error(where, message)
+    problems.raise_if_any()
+
+
+def _check_arguments(system, parameters, algorithm, record, observers, manipulators) -> None:
+    """simulate's arguments, before anything is checked or built: InvalidSystem naming the argument."""
+    from .master.manipulators import Manipulator
+    if parameters is not None and (not isinstance(parameters, Mapping)
+                                   or not all(isinstance(k, str) for k in parameters)):
+        _refuse(system, "parameters", f"{type(parameters).__name__} given: valid is a mapping "
+                                      "{'component.variable': value}")
+    if algorithm is not None and algorithm not in ALGORITHMS:
+        _refuse(system, "algorithm", f"{algorithm!r}: valid are {', '.join(map(repr, ALGORITHMS))}")
+    if isinstance(record, str) and record != ALL:
+        _refuse(system, "record", f"{record!r}: valid are 'all', None or a list of names, e.g. [{record!r}]")
+    if record not in (None, ALL) and not isinstance(record, str):
+        try:
+            names = list(record)
+        except TypeError:
+            _refuse(system, "record", f"{type(record).__name__} given: valid are 'all', None or a list of names")
+        bad = [n for n in names if not isinstance(n, str) or "." not in n]
+        if bad:
+            _refuse(system, "record", f"{bad[0]!r}: valid are names 'component.variable'")
+    for i, obs in enumerate(observers):
+        if not isinstance(obs, Observer):
+            _refuse(system, f"observers[{i}]", f"{type(obs).__name__} given: valid is an orchestrator.Observer "
+                                               "(subclass it and override its hooks)")
+    for i, m in enumerate(manipulators):
+        if not isinstance(m, Manipulator):
+            _refuse(system, f"manipulators[{i}]", f"{type(m).__name__} given: valid is an orchestrator.Manipulator "
+                                                  "(subclass it: exposed() and step_commencing())")
+
+
+def _kind(v) -> str:
+    return f"{'an' if v.causality[0] in 'aeiou' else 'a'} {v.causality} {v.type}"
+
+
+def _check_against_fmus(system: System, record, manipulators) -> None:
+    """Recorded names and manipulated inputs against the FMUs' variables."""
+    from .systems.model import Endpoint
+    variables = {f"{c}.{v.name}": v for c, md in system.descriptions.items() for v in md.modelVariables}
+    if record not in (None, ALL):
+        for name in record:
+            v = variables.get(name)
+            if v is None or v.causality not in ("input", "output", "local") or v.type not in ("Real", "Integer", "Boolean"):
+                what = "not a variable of the system" if v is None else _kind(v)
+                _refuse(system, "record", f"{name!r}: {what}; valid are the Real, Integer and Boolean inputs, "
+                                          "outputs and locals (component.variable)")
+    for i, m in enumerate(manipulators):
+        for ep in m.exposed():
+            if not isinstance(ep, (Endpoint, str)):
+                _refuse(system, f"manipulators[{i}].exposed()", f"{ep!r}: valid are 'component.variable' names "
+                                                                "or orchestrator.Endpoint")
+            v = variables.get(str(ep))
+            if v is None or v.causality != "input" or v.type != "Real":
+                what = "not a variable of the system" if v is None else _kind(v)
+                _refuse(system, f"manipulators[{i}]", f"{str(ep)!r}: {what}; a manipulator sets Real inputs")
 
 
 def output_path(system: System, output) -> Path:

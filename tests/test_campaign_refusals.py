@@ -195,3 +195,70 @@ def test_workers_and_schedulers_that_are_none(tmp_path, capsys):
         assert "cannot reach a Dask scheduler" in err, err
     with pytest.raises(campaigns.CampaignError, match="workers = 0"):
         campaigns.run(campaigns.load(path), tmp_path / "o3", workers=0)
+
+
+# --- the Python API ---------------------------------------------------------------------------------
+import orchestrator  # noqa: E402
+
+SCENARIO = ROOT / "ssp" / "scenario1.json"
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"parameters": ["controller.lambda", 2.0]}, "parameters: list given: valid is a mapping"),
+    ({"algorithm": "newton"}, "algorithm: 'newton': valid are 'gauss-seidel', 'jacobi'"),
+    ({"record": "plant.psi"}, r"record: 'plant.psi': valid are 'all', None or a list"),
+    ({"record": ["plant.nope"]}, "record: 'plant.nope': not a variable of the system"),
+    ({"record": ["plant.I_z"]}, "record: 'plant.I_z': a parameter Real"),
+    ({"observers": [object()]}, r"observers\[0\]: object given"),
+    ({"manipulators": [3]}, r"manipulators\[0\]: int given"),
+])
+def test_api_misuse_is_invalid_system_naming_the_argument(kwargs, words):
+    import re
+    with pytest.raises(orchestrator.InvalidSystem) as err:
+        orchestrator.simulate(SCENARIO, stop_time=0.1, **kwargs)
+    assert re.search(words, str(err.value)), str(err.value)
+
+
+class Setter(orchestrator.Manipulator):
+    def __init__(self, target):
+        self.target = target
+
+    def exposed(self):
+        return [self.target]
+
+    def step_commencing(self, t, inputs, log):
+        inputs.set(self.target, 0.1)
+
+
+@pytest.mark.parametrize("target, words", [("plant.nope", "not a variable of the system"),
+                                           ("controller.tau_c", "an output Real; a manipulator sets Real inputs")])
+def test_a_manipulator_on_what_is_not_an_input_is_refused(target, words):
+    with pytest.raises(orchestrator.InvalidSystem, match=words):
+        orchestrator.simulate(SCENARIO, stop_time=0.1, manipulators=[Setter(target)])
+
+
+def test_a_manipulator_may_name_its_input_as_text_or_endpoint():
+    for target in ("plant.delta_cmd", orchestrator.Endpoint("plant", "delta_cmd")):
+        r = orchestrator.simulate(SCENARIO, stop_time=0.2, manipulators=[Setter(target)], record=["plant.delta_cmd"])
+        assert r.completed and r["plant.delta_cmd"][-1] == 0.1
+
+
+class Raising(orchestrator.Observer):
+    def __init__(self, hook):
+        self.hook = hook
+
+    def __getattribute__(self, name):
+        if name in ("started", "initialized", "stepped", "logged", "finished") and name == object.__getattribute__(self, "hook"):
+            def boom(*args):
+                raise ValueError(f"boom in {name}")
+            return boom
+        return object.__getattribute__(self, name)
+
+
+@pytest.mark.parametrize("hook", ["started", "initialized", "stepped", "finished"])
+def test_an_observer_that_raises_ends_the_run_with_its_own_name_and_words(hook):
+    r = orchestrator.simulate(SCENARIO, stop_time=0.2, observers=[Raising(hook)])
+    assert not r.completed and f"boom in {hook}" in r.reason, r.reason
+    assert "_order" not in r.reason
+    if hook != "stepped":
+        assert f"Raising.{hook} raised ValueError" in r.reason

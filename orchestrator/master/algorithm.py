@@ -94,6 +94,7 @@ def plan(system: System, slaves: dict[str, Slave], exposed: list[Endpoint]) -> d
         src = slaves[conn.start.component]
         sources[(conn.end.component, conn.end.variable)] = (src.values["Real"], src.real_index[conn.start.variable])
     for ep in exposed:
+        ep = Endpoint.parse(ep) if isinstance(ep, str) else ep
         key = (ep.component, ep.variable)
         if key not in sources:
             start = next(v for v in slaves[ep.component].md.modelVariables if v.name == ep.variable).start
@@ -122,12 +123,15 @@ class InputModifiers:
     def __init__(self, steps: dict[str, ComponentStep]):
         self._steps = steps
 
-    def set(self, target: Endpoint, value: float) -> None:
+    def set(self, target: Endpoint | str, value: float) -> None:
+        """Fix the input ``target`` ("component.variable" or an Endpoint) at ``value`` from now on."""
+        target = Endpoint.parse(target) if isinstance(target, str) else target
         step = self._steps[target.component]
         j = step.positions[target.variable]
         step.fixed[:] = [(k, v) for k, v in step.fixed if k != j] + [(j, float(value))]
 
-    def release(self, target: Endpoint) -> None:
+    def release(self, target: Endpoint | str) -> None:
+        target = Endpoint.parse(target) if isinstance(target, str) else target
         step = self._steps[target.component]
         j = step.positions[target.variable]
         step.fixed[:] = [(k, v) for k, v in step.fixed if k != j]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 
-from ..errors import RunFailed
+from ..errors import InvalidSystem, RunFailed
 from ..status import Status
 from ..systems.model import System
 from .algorithm import ALGORITHMS, InputModifiers, plan, stepping_order
@@ -47,6 +47,7 @@ class Execution:
         self.t = system.start  # the communication point being worked on
         self.timings: dict[str, float] = {}  # wall seconds of set-up, the step loop, clean-up
         self.log_records: list[tuple[float, str, int, str]] = []
+        self._failed_loggers: list[Observer] = []
 
     def add_observer(self, observer: Observer) -> None:
         self.observers.append(observer)
@@ -58,7 +59,21 @@ class Execution:
     def log(self, component: str, status: int, message: str, t: float) -> None:
         self.log_records.append((t, component, int(status), message))
         for obs in self.observers:
-            obs.logged(component, status, message, t)
+            try:
+                obs.logged(component, status, message, t)
+            except Exception:  # an observer that fails here must not hide the message from the others
+                if obs not in self._failed_loggers:
+                    self._failed_loggers.append(obs)
+
+    def _tell(self, hook: str, run: Observable) -> None:
+        """Every observer's ``started`` or ``initialized``; one that raises ends the run, named."""
+        for obs in self.observers:
+            try:
+                getattr(obs, hook)(run)
+            except (RunFailed, InvalidSystem):
+                raise
+            except Exception as err:
+                raise RunFailed(f"observer {type(obs).__name__}.{hook} raised {type(err).__name__}: {err}") from err
 
     def fmu_log(self, component: str, status: int, message: str) -> None:
         """An FMU's log message, stamped with the start of the step in progress."""
@@ -117,11 +132,9 @@ class Execution:
             for warning in self.warnings:
                 self.log("orchestrator", Status.WARNING, warning, t0)
             run = self._instantiate()
-            for obs in observers:
-                obs.started(run)
+            self._tell("started", run)
             self._initialize()
-            for obs in observers:
-                obs.initialized(run)
+            self._tell("initialized", run)
             for obs in observers:
                 obs.stepped(0, t0)
             step, manipulate = self.algorithm.step, (self._manipulate if self.manipulators else None)
@@ -192,3 +205,9 @@ class Execution:
             except RunFailed as err:  # e.g. the log writer failed: the run's record is not whole
                 if result.completed or "log writer" not in result.reason:
                     result.fail(str(err))
+            except Exception as err:  # an observer of the caller's: the run's own reason stays first
+                message = f"observer {type(obs).__name__}.finished raised {type(err).__name__}: {err}"
+                if result.completed:
+                    result.fail(message)
+                else:
+                    result.reason += f"; {message}"

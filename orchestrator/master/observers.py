@@ -90,6 +90,7 @@ class Recorder(Observer):
         self._data = np.empty((0, 0))
         self._time = np.empty(0)
         self._count = 0
+        self._order = None  # the caller's order of the names, once started
         self.parameters: dict[str, object] = {}
 
     def signals(self) -> set[str] | None:
