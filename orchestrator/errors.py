@@ -14,6 +14,12 @@ def nearest(name: str, candidates) -> str:
     return " (did you mean " + " or ".join(f"'{m}'" for m in match) + "?)"
 
 
+def shown(path, limit: int = 200) -> str:
+    """A path as messages show it: whole up to ``limit`` characters, else its start and end."""
+    text = str(path)
+    return text if len(text) <= limit else f"{text[:limit // 2 - 2]}...{text[-(limit // 2 - 2):]}"
+
+
 @dataclass
 class Problems:
     path: Path
@@ -21,10 +27,10 @@ class Problems:
     warnings: list[str] = field(default_factory=list)
 
     def error(self, where: str, message: str) -> None:
-        self.errors.append(f"{self.path}: {where}: {message}")
+        self.errors.append(f"{shown(self.path)}: {where}: {message}")
 
     def warning(self, where: str, message: str) -> None:
-        self.warnings.append(f"{self.path}: {where}: {message}")
+        self.warnings.append(f"{shown(self.path)}: {where}: {message}")
 
     def raise_if_any(self) -> None:
         if self.errors:

@@ -71,7 +71,10 @@ class LogTarget:
         self.path = Path(path)
         self.partial = self.path.with_name(f"{self.path.name}.{os.getpid()}.partial")
         self.lock_path = self.path.with_name(f".{self.path.name}.lock")
-        self._lock = open(self.lock_path, "a")
+        try:
+            self._lock = open(self.lock_path, "a")
+        except OSError as err:  # a folder the log cannot be written in (/proc, read-only, gone)
+            raise OutputRefused(f"{self.path}: cannot write the log there ({err.strerror or err})") from None
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -87,6 +90,11 @@ class LogTarget:
             self.release()
 
     def release(self) -> None:
+        """The lock file removed while still held (no 0-byte file left beside the log), then released."""
         if not self._lock.closed:
+            try:
+                os.unlink(self.lock_path)
+            except OSError:
+                pass
             fcntl.flock(self._lock, fcntl.LOCK_UN)
             self._lock.close()

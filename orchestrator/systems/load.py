@@ -57,7 +57,7 @@ def read_json(path: Path, problems: Problems, what: str = "a system file"):
         exists = path.is_file()
         size = path.stat().st_size if exists else 0
     except (OSError, ValueError) as err:  # a NUL byte, a name too long, a path under a file
-        problems.error("$", f"cannot read the file: {err}")
+        problems.error("$", f"cannot read the file: {_why(err)}")
         problems.raise_if_any()
     if not exists:
         problems.error("$", "cannot read the file: no such file" if not path.exists() else
@@ -69,7 +69,7 @@ def read_json(path: Path, problems: Problems, what: str = "a system file"):
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as err:
-        problems.error("$", f"cannot read the file: {err}")
+        problems.error("$", f"cannot read the file: {_why(err)}")
         problems.raise_if_any()
     try:
         return json.loads(text, object_pairs_hook=_refuse_duplicates), text
@@ -82,6 +82,11 @@ def read_json(path: Path, problems: Problems, what: str = "a system file"):
     problems.raise_if_any()
 
 
+def _why(err: Exception) -> str:
+    """An OSError's reason without the path (the message names the file already)."""
+    return err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+
+
 def load(path: str | Path) -> System:
     """Read and schema-check a system file; raise ``InvalidSystem`` listing every error found."""
     path = Path(path)
@@ -90,7 +95,7 @@ def load(path: str | Path) -> System:
         try:
             exists = path.is_file()
         except (OSError, ValueError) as err:  # a NUL byte, a name too long
-            problems.error("$", f"cannot read the file: {err}")
+            problems.error("$", f"cannot read the file: {_why(err)}")
             problems.raise_if_any()
         if not exists:
             problems.error("$", "cannot read the file: no such file")

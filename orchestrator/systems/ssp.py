@@ -251,6 +251,9 @@ def load_ssp(path: Path) -> System:
             if master is not None:
                 algorithm = master.get("algorithm", algorithm)
                 order = master.get("order").split() if master.get("order") else None
+    if algorithm not in ("gauss-seidel", "jacobi"):
+        problems.error("cosim:Master", f"algorithm {algorithm!r}: valid are 'gauss-seidel', 'jacobi'")
+        problems.raise_if_any()
     return System(path=path, name=sys_el.get("name") or root.get("name") or path.stem, components=components,
                   connections=connections, start=start, stop=stop,
                   step=_float(step_el.get("baseStepSize"), "osp:FixedStepAlgorithm baseStepSize", problems),

@@ -15,7 +15,7 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from ..builders import build_hint
-from ..errors import Problems, nearest
+from ..errors import Problems, nearest, shown
 from .model import Endpoint, System
 
 _PYTHON_TYPES = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,),
@@ -41,8 +41,8 @@ def read_descriptions(system: System, problems: Problems) -> dict:
             continue
         try:
             md = model_description(comp.fmu)
-        except Exception as err:  # a broken archive or XML: say which and why
-            problems.error(f"{where}.fmu", f"cannot read the model description of {comp.fmu}: {err}")
+        except Exception as err:  # a broken or unsafe archive, XML, no binary: say which and why
+            problems.error(f"{where}.fmu", f"component {comp.name!r}: cannot use {shown(comp.fmu)}: {err}")
             continue
         if md.coSimulation is None:
             problems.error(f"{where}.fmu", f"{comp.fmu.name} is not a co-simulation FMU")
@@ -60,7 +60,23 @@ def model_description(fmu: Path):
 
 @lru_cache(maxsize=64)
 def _model_description(path: str, mtime_ns: int, size: int):
-    return read_model_description(path, validate=False)
+    """What the run would refuse, refused here first: the archive's limits and paths
+    (archives.check), then a co-simulation binary for this platform under the modelIdentifier."""
+    import zipfile
+    from fmpy import platform, sharedLibraryExtension
+    from .archives import ArchiveRefused, check as check_archive
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = {i.filename for i in check_archive(z, "the archive")}
+    except zipfile.BadZipFile as err:
+        raise ArchiveRefused(f"not a zip archive ({err})") from None
+    md = read_model_description(path, validate=False)
+    if md.coSimulation is not None:
+        binary = f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+        if binary not in names:
+            raise ArchiveRefused(f"it has no {binary}: no binary for this platform under its modelIdentifier "
+                                 f"{md.coSimulation.modelIdentifier!r}")
+    return md
 
 
 def variables(md) -> dict:
@@ -188,6 +204,11 @@ def _check_experiment(system: System, problems: Problems) -> None:
         problems.error("$.experiment.step", f"step {system.step!r} must be a finite number > 0")
         return
     n = span / system.step
+    if not math.isfinite(n) or n > 1e15:
+        problems.error("$.experiment.step", f"step {system.step:g} s makes {n:g} steps of "
+                                            f"{system.start:g}..{system.stop:g} s: far beyond the step budget of "
+                                            f"{system.max_steps:,}; valid are steps like {span / 1000:g} s")
+        return
     if round(n) < 1:
         problems.error("$.experiment.step", f"step {system.step:g} s is longer than the run "
                                             f"({system.start:g}..{system.stop:g} s): zero steps")

@@ -1,6 +1,7 @@
-"""Campaign files, folders and command-line misuse (docs/reliability.md, "Campaigns"): each is one
-line on stderr naming the file or the field and what would be valid, exit 2, no traceback, and
-nothing of the user's clobbered."""
+"""Misuse from outside, beyond the first round of hardening (docs/reliability.md): campaign files,
+folders and command lines, the Python API, and what the first round left. Each is one line naming
+the file, the field or the argument and what would be valid; exit 2 or InvalidSystem; no traceback,
+nothing of the user's clobbered, nothing left behind."""
 from __future__ import annotations
 
 import json
@@ -262,3 +263,72 @@ def test_an_observer_that_raises_ends_the_run_with_its_own_name_and_words(hook):
     assert "_order" not in r.reason
     if hook != "stepped":
         assert f"Raising.{hook} raised ValueError" in r.reason
+
+
+# --- what the first round left --------------------------------------------------------------------
+def fmu_with(tmp_path, name: str, edit) -> "Path":
+    """Plant.fmu rewritten entry by entry: ``edit(name, data)`` -> [(name, data), ...]."""
+    import zipfile
+    from fmu_harness import FMU_DIR
+    out = tmp_path / name
+    with zipfile.ZipFile(FMU_DIR / "Plant.fmu") as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            for n, data in edit(info.filename, src.read(info)):
+                dst.writestr(n, data)
+    return out
+
+
+def system_with_plant(tmp_path, plant_fmu) -> "Path":
+    from fmu_harness import FMU_DIR
+    doc = json.loads(SCENARIO.read_text())
+    for c in doc["components"]:
+        c["fmu"] = str(plant_fmu if c["name"] == "plant" else FMU_DIR / os.path.basename(c["fmu"]))
+    doc.pop("output", None)
+    path = tmp_path / "system.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda n, d: [(n, d), ("../outside.txt", b"x")] if n == "modelDescription.xml" else [(n, d)],
+     "points outside the archive's folder"),
+    (lambda n, d: [(n, d.replace(b'modelIdentifier="Plant"', b'modelIdentifier="Other"'))],
+     "no binaries/linux64/Other.so"),
+    (lambda n, d: [(n, d)] if n == "modelDescription.xml" else [], "no binaries/linux64/Plant.so"),
+    (lambda n, d: [(n, d), ("resources/zeros.bin", b"\0" * (8 * 2**20))] if n == "modelDescription.xml" else [(n, d)],
+     "compressed"),
+])
+def test_validate_refuses_the_fmus_that_run_refuses_and_names_the_component(tmp_path, capsys, edit, words):
+    path = system_with_plant(tmp_path, fmu_with(tmp_path, "Plant.fmu", edit))
+    err = refused(capsys, "validate", path)
+    assert words in err and "component 'plant'" in err, err
+    assert "component 'plant'" in refused(capsys, "run", path, "--no-build", "-o", tmp_path / "x.mcap")
+
+
+def test_steps_paths_and_folders_that_cannot_run(tmp_path, capsys):
+    assert "far beyond the step budget" in refused(capsys, "run", SCENARIO, "--step", "1e-308")
+    long = tmp_path / ("a" * 5000 + ".json")
+    err = refused(capsys, "run", long)
+    assert "File name too long" in err and len(err) < 600
+    assert "cannot read the file" in refused(capsys, "run", str(tmp_path / "a\x01b.json"))
+    assert "cannot write the log there" in refused(capsys, "run", SCENARIO, "-o", "/proc/x.mcap")
+
+
+def test_a_run_leaves_only_its_log(tmp_path):
+    assert main(["run", str(SCENARIO), "--stop-time", "0.5", "-q", "-o", str(tmp_path / "r.mcap")]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.mcap"]
+
+
+def test_an_ssd_with_an_algorithm_that_is_none_is_refused_by_validate(tmp_path, capsys):
+    import zipfile
+    assert main(["export-ssp", str(SCENARIO), "-o", str(tmp_path / "good.ssp")]) == 0
+    with zipfile.ZipFile(tmp_path / "good.ssp") as z:
+        entries = {n: z.read(n) for n in z.namelist()}
+    text = entries["SystemStructure.ssd"].decode()
+    assert 'algorithm="gauss-seidel"' in text
+    entries["SystemStructure.ssd"] = text.replace('algorithm="gauss-seidel"', 'algorithm="bogus"').encode()
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(bad, "w") as z:
+        for n, d in entries.items():
+            z.writestr(n, d)
+    assert "algorithm 'bogus': valid are 'gauss-seidel', 'jacobi'" in refused(capsys, "validate", bad)
