@@ -32,6 +32,7 @@ FLUSH_ROWS, FLUSH_SECONDS = 16, 2.0
 RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json", "logs"
 SUPERSEDED = "superseded.parquet"
 STATUSES = ("ok", "fault", "timeout", "crashed")
+EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling campaigns.run
 # Test-only fault injection (tests/test_campaigns.py): abort the worker process inside a case.
 ABORT_CASE = "ORCHESTRATOR_TEST_ABORT_CASE"            # "<index>": every attempt
 ABORT_CASE_ONCE = "ORCHESTRATOR_TEST_ABORT_CASE_ONCE"  # "<index>:<marker file>": the first attempt
@@ -243,12 +244,31 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
         resume: bool = False, progress: bool | None = None, announce=print) -> dict:
     """Run the campaign's missing cases; returns counts by status. Ctrl-C stops cleanly; the output
     folder is checked first and locked while the campaign runs."""
+    import multiprocessing
+    if multiprocessing.current_process().name.startswith("Dask Worker process"):
+        # a worker process importing the caller's script again: its campaign must not start here.
+        # One line, and the process ends; the client then says the workers did not start.
+        sys.stderr.write("campaigns.run called while a Dask worker process imports the script: put the "
+                         "campaign under `if __name__ == \"__main__\":` (docs/campaigns.md)\n")
+        sys.stderr.flush()
+        os._exit(EXIT_WORKER_REIMPORT)
     out_dir = Path(out_dir)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise CampaignError(f"workers = {workers!r}: valid is a whole number >= 1 (or None: one per core)")
+    try:
+        new_folder = not out_dir.exists()
+    except (OSError, ValueError):
+        new_folder = False  # _check_output says what is wrong with the path
     _check_output(campaign, out_dir, resume)
-    with _OutputLock(out_dir):
-        return _run(campaign, out_dir, workers, scheduler, progress, announce)
+    try:
+        with _OutputLock(out_dir):
+            return _run(campaign, out_dir, workers, scheduler, progress, announce)
+    except CampaignError:
+        if new_folder and not any(p.name not in (LOGS,) for p in out_dir.iterdir()) \
+                and not any((out_dir / LOGS).iterdir()):
+            import shutil
+            shutil.rmtree(out_dir, ignore_errors=True)  # nothing ran: leave no half-made folder
+        raise
 
 
 def _check_output(campaign, out_dir: Path, resume: bool) -> None:
@@ -311,10 +331,40 @@ class _OutputLock:
         return False
 
 
+def _local_cluster(workers, retries: int):
+    """A LocalCluster of one-thread worker processes, and its client."""
+    import logging
+    import signal
+    import threading
+    import dask
+    from distributed import Client, LocalCluster
+    # allowed-failures: how many worker deaths a case may cause. worker-saturation 1.0: a worker
+    # holds only the case it runs, so that a death counts against that case alone (Dask counts it
+    # against every case queued on the dead worker).
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        # The workers inherit SIGINT ignored: a Ctrl-C reaches the whole terminal group, and it is
+        # the client that stops the campaign (and then the cluster), not each worker on its own.
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+        except Exception as err:
+            raise CampaignError(
+                f"the Dask workers did not start ({type(err).__name__}: {err}). Run from a script, a campaign "
+                f"must be under `if __name__ == \"__main__\":`, since each worker process imports the script "
+                f"again (docs/campaigns.md)") from None
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+        return Client(cluster), cluster
+
+
 def _connect(scheduler: str):
     from distributed import Client
     try:
-        return Client(scheduler, timeout="10s")
+        return Client(scheduler, timeout="10s"), None
     except Exception as err:  # OSError, TimeoutError, ValueError of an address that is none
         raise CampaignError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
                             f"({type(err).__name__}: {str(err)[:120]}); valid is an address such as "
@@ -322,8 +372,7 @@ def _connect(scheduler: str):
 
 
 def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dict:
-    import dask
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import as_completed
     from distributed.client import FutureCancelledError
 
     existing = _all_rows(out_dir)
@@ -335,7 +384,9 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
                  f"superseded (kept in {SUPERSEDED})")
     run_number = int(existing["run"].max()) + 1 if len(existing) else 1
     todo = [c for c in campaign.cases if c.key not in done]
-    client = _connect(scheduler) if todo and scheduler else None  # before anything is written
+    client = cluster = None
+    if todo:  # the workers before anything is written: a cluster that cannot start leaves nothing
+        client, cluster = _connect(scheduler) if scheduler else _local_cluster(workers, campaign.retries)
     record = {**campaign.resolved(), "versions": versions(), "case_keys": [c.key for c in campaign.cases],
               "runs": run_number, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     staged = out_dir / (CAMPAIGN_JSON + ".tmp")
@@ -352,29 +403,6 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
               "metrics": campaign.metrics, "signals": metric_kinds.signals(campaign.metrics),
               "keep_logs": campaign.keep_logs, "log_dir": str((out_dir / LOGS).resolve()),
               "timeout_s": campaign.timeout_s}
-    cluster = None
-    # allowed-failures: how many worker deaths a case may cause. worker-saturation 1.0: a worker
-    # holds only the case it runs, so that a death counts against that case alone (Dask counts it
-    # against every case queued on the dead worker).
-    with dask.config.set({"distributed.scheduler.allowed-failures": campaign.retries,
-                          "distributed.scheduler.worker-saturation": 1.0}):
-        if scheduler:
-            pass  # connected before the record was written
-        else:
-            import logging
-            import signal
-            import threading
-            # The workers inherit SIGINT ignored: a Ctrl-C reaches the whole terminal group, and it is
-            # the client that stops the campaign (and then the cluster), not each worker on its own.
-            main = threading.current_thread() is threading.main_thread()
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-            try:
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
-            finally:
-                if main:
-                    signal.signal(signal.SIGINT, previous)
-            client = Client(cluster)
     writer = _Writer(out_dir, run_number)
     bar = None
     interrupted, write_error = False, None
