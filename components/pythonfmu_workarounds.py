@@ -103,7 +103,7 @@ def compile_native_layer(native: Path, workdir: Path, quiet: bool) -> tuple[Path
     loader, implementation = workdir / "loader.so", workdir / IMPLEMENTATION
     # The loader must export the fmi2 functions: it is built without -fvisibility=hidden.
     subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}",
-                    f'-DIMPLEMENTATION="{IMPLEMENTATION}"', str(native / LOADER_SOURCE), "-o", str(loader), "-ldl"],
+                    f'-DIMPLEMENTATION="{IMPLEMENTATION}"', str(native / LOADER_SOURCE), "-o", str(loader), "-ldl", "-pthread"],
                    check=True)
     subprocess.run([compiler, *flags, f"-I{python_headers}", str(native / IMPLEMENTATION_SOURCE), "-o",
                     str(implementation)], check=True)

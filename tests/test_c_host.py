@@ -67,6 +67,18 @@ def real_outputs(name):
 
 @pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
 @pytest.mark.parametrize("name", list(CASES))
+def test_misuse_by_a_c_host_is_fmi2error_reset_runs_again_and_a_wrong_guid_is_refused(host, unpacked, name):
+    values, _ = CASES[name]
+    args = host_args(name, unpacked[name], values, real_outputs(name)[:4], ["--misuse"])
+    args[3] = "200"  # steps
+    run = subprocess.run(["env", "-i", str(host), *args], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "a NULL array of value references or values" in run.stderr  # said, not only refused
+    assert "the host passes the GUID {not-this-fmu}" in run.stderr
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
+@pytest.mark.parametrize("name", list(CASES))
 def test_each_fmu_runs_in_a_c_host_with_no_environment_and_matches_fmpy(host, unpacked, name):
     inputs, _ = CASES[name]
     outputs = real_outputs(name)

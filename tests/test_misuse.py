@@ -332,3 +332,33 @@ def test_an_ssd_with_an_algorithm_that_is_none_is_refused_by_validate(tmp_path, 
         for n, d in entries.items():
             z.writestr(n, d)
     assert "algorithm 'bogus': valid are 'gauss-seidel', 'jacobi'" in refused(capsys, "validate", bad)
+
+
+# --- the FMUs in a Python host (the C host's misuse is in tests/test_c_host.py) ---------------------
+@pytest.mark.parametrize("name", ["Plant", "SMC", "Allocator", "Reference"])
+def test_fmi2reset_gives_the_same_run_again_in_fmpy(name):
+    """fmpy's parameter variation resets an instance between runs: the same run after fmi2Reset."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmu_harness import fmu_path
+    path = str(fmu_path(name))
+    md = read_model_description(path)
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="reset")
+    fmu.instantiate()
+    runs = []
+    for attempt in range(2):
+        if attempt:
+            fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        values = []
+        for k in range(50):
+            fmu.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+            values.append(fmu.getReal(outputs))
+        runs.append(values)
+    fmu.terminate()
+    fmu.freeInstance()
+    assert runs[0] == runs[1]

@@ -14,6 +14,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -138,11 +139,37 @@ static void read_runtime(const char *resources, Runtime *rt)
     }
 }
 
+/* "3.11" of "3.11.7 (main, ...)": the major.minor of a version text. */
+static void minor_version(const char *text, char *out, size_t n)
+{
+    size_t k = 0;
+    int dots = 0;
+    while (text[k] && k + 1 < n && (text[k] == '.' ? ++dots < 2 : text[k] >= '0' && text[k] <= '9')) {
+        out[k] = text[k];
+        k++;
+    }
+    out[k] = '\0';
+}
+
 /* Load the Python runtime and the implementation; NULL on success, else why (static text). */
 static const char *load(const char *resources, const char *folder, Runtime *rt, char *why, size_t n)
 {
     read_runtime(resources, rt);
     int hosted = dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL;
+    if (hosted) {
+        /* The layer uses Python's full C API of the version it was built with: a host of another
+         * minor version would crash in it, so it is refused, naming both. */
+        const char *(*host_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+        char mine[32], theirs[32];
+        minor_version(rt->version, mine, sizeof mine);
+        minor_version(host_version ? host_version() : "", theirs, sizeof theirs);
+        if (mine[0] && strcmp(mine, theirs) != 0) {
+            snprintf(why, n, "this FMU's native layer is built for Python %s, and the host process runs "
+                     "Python %s: run it in a Python %s host, or in a host that is not Python (it then "
+                     "loads its own Python %s)", mine, theirs[0] ? theirs : "of an unknown version", mine, mine);
+            return why;
+        }
+    }
     if (!hosted) {
         if (!rt->library[0]) {
             snprintf(why, n, "this FMU runs its model in Python %s inside the host process, and neither "
@@ -183,17 +210,44 @@ static const char *load(const char *resources, const char *folder, Runtime *rt, 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* The guid="..." of the FMU's modelDescription.xml, beside resources/; "" if it cannot be read. */
+static void model_guid(const char *resources, char *out, size_t n)
+{
+    char path[4096 + 64];
+    snprintf(path, sizeof path, "%s/../modelDescription.xml", resources);
+    out[0] = '\0';
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return;
+    static char text[65536]; /* the attribute is in the root element, at the top; under the lock */
+    size_t got = fread(text, 1, sizeof text - 1, f);
+    fclose(f);
+    text[got] = '\0';
+    const char *at = strstr(text, "guid=\"");
+    if (!at)
+        return;
+    at += 6;
+    size_t k = 0;
+    while (at[k] && at[k] != '"' && k + 1 < n) {
+        out[k] = at[k];
+        k++;
+    }
+    out[k] = '\0';
+}
+
+static pthread_mutex_t first_load = PTHREAD_MUTEX_INITIALIZER;
+
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    (void)guid; (void)loggingOn;
+    (void)loggingOn;
     if (!functions)
         return NULL;
     if (type != fmi2CoSimulation) {
         report(functions, name, "this FMU is for co-simulation only (fmi2CoSimulation)");
         return NULL;
     }
-    char folder[4096], stem[256], why[8192];
+    char folder[4096], stem[256];
     if (whoami(folder, sizeof folder, stem, sizeof stem) != 0) {
         report(functions, name, "cannot find this FMU's binary (dladdr failed)");
         return NULL;
@@ -201,18 +255,32 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     char *resources = uri_to_path(resourceLocation ? resourceLocation : "");
     if (!resources)
         return NULL;
+    /* One thread at a time loads the runtime (two host threads must not start Python twice); the
+     * large buffers are static under the lock, not on the host thread's stack. */
+    pthread_mutex_lock(&first_load);
+    static char expected[256], why[8192], text[8192 + 512];
+    model_guid(resources, expected, sizeof expected);
+    if (expected[0] && (!guid || strcmp(guid, expected) != 0)) {
+        snprintf(text, sizeof text, "%s: the host passes the GUID %s, and this FMU's is %s: the host read the "
+                 "model description of another FMU or of another build of it", stem, guid ? guid : "(none)", expected);
+        pthread_mutex_unlock(&first_load);
+        report(functions, name, text);
+        free(resources);
+        return NULL;
+    }
     if (!implementation) {
-        Runtime rt;
+        static Runtime rt;
         memset(&rt, 0, sizeof rt);
         const char *failed = load(resources, folder, &rt, why, sizeof why);
         if (failed) {
-            char text[sizeof why + 512];
             snprintf(text, sizeof text, "%s: %s", stem, failed);
+            pthread_mutex_unlock(&first_load);
             report(functions, name, text);
             free(resources);
             return NULL;
         }
     }
+    pthread_mutex_unlock(&first_load);
     instantiate_fn *make = (instantiate_fn *)dlsym(implementation, "fmu_python_instantiate");
     fmi2Component c = make ? make(name, resources, stem, functions, visible) : NULL;
     free(resources);

@@ -45,6 +45,11 @@ typedef struct {
     PyObject *slave;                   /* the Fmi2Slave instance */
     PyObject *log_queue;               /* its list of LogMsg (pythonfmu never replaces it) */
     PyObject *strings;                 /* keeps fmi2GetString's results alive until the next call */
+    PyObject *cls, *kwargs;            /* the class and its arguments: fmi2Reset makes a new slave */
+    fmi2Status last_step;              /* the last fmi2DoStep's status, for fmi2GetStatus */
+    fmi2Real last_time;                /* the end of the last successful step (fmi2LastSuccessfulTime) */
+    int debug_off;                     /* fmi2SetDebugLogging(false): only warnings and worse */
+    char *categories;                  /* fmi2SetDebugLogging's categories as "|a|b|"; NULL: all */
     Refs refs[REF_KINDS];
     fmi2CallbackFunctions cb;
     char *name;
@@ -137,8 +142,23 @@ EXPORT int fmu_python_start(const char *home, const char *paths, char *err, size
 
 /* --- messages ----------------------------------------------------------------------------------- */
 
+static int withheld(Instance *inst, fmi2Status status, const char *category)
+{
+    if (status >= fmi2Warning)
+        return 0;
+    if (inst->debug_off)
+        return 1;
+    if (!inst->categories)
+        return 0;
+    char key[256];
+    snprintf(key, sizeof key, "|%s|", category ? category : "");
+    return strstr(inst->categories, key) == NULL;
+}
+
 static void host_log(Instance *inst, fmi2Status status, const char *category, const char *text)
 {
+    if (withheld(inst, status, category))
+        return;
     if (!inst->cb.logger)
         return;
     char *escaped = percent_escaped(text);
@@ -161,10 +181,18 @@ static void flush_log(Instance *inst)
     PyObject *queue = inst->log_queue;
     if (!queue || PyList_GET_SIZE(queue) == 0)
         return;
-    Py_INCREF(queue);
+    /* The messages are taken out of the queue before the host sees any: a logger that calls the
+     * FMU again finds the queue empty, and no borrowed item can go away under us. */
     Py_ssize_t n = PyList_Size(queue);
+    PyObject *taken = PyList_GetSlice(queue, 0, n);
+    if (!taken) {
+        PyErr_Clear();
+        return;
+    }
+    PyList_SetSlice(queue, 0, n, NULL);
+    PyErr_Clear();
     for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *msg = PyList_GetItem(queue, i); /* borrowed */
+        PyObject *msg = PyList_GET_ITEM(taken, i); /* held by taken */
         PyObject *text = PyObject_GetAttrString(msg, "msg");
         PyObject *status = PyObject_GetAttrString(msg, "status");
         PyObject *category = PyObject_GetAttrString(msg, "category");
@@ -177,8 +205,7 @@ static void flush_log(Instance *inst)
         Py_XDECREF(status);
         Py_XDECREF(category);
     }
-    PyList_SetSlice(queue, 0, n, NULL);
-    Py_DECREF(queue);
+    Py_DECREF(taken);
     PyErr_Clear();
 }
 
@@ -248,6 +275,14 @@ static fmi2Status with_refusal(Instance *inst, fmi2Status s)
     flush_log(inst);                                            \
     PyGILState_Release(gil);                                    \
     return status;
+
+/* A NULL array with values to pass would crash the host: refuse it, with a message. */
+#define ARRAYS(vr, v, what)                                                                      \
+    if (n > 0 && (!(vr) || !(v))) {                                                              \
+        host_log(inst, fmi2Error, "logStatusError",                                              \
+                 what ": a NULL array of value references or values for n > 0 values");          \
+        return fmi2Error;                                                                        \
+    }
 
 /* Call a method; fmi2Error (logged) if it raised. The result is dropped unless wanted. */
 static fmi2Status call(Instance *inst, const char *method, PyObject *args, PyObject **result)
@@ -378,8 +413,8 @@ EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resource
     PyErr_Clear();
     flush_log(inst);
     Py_DECREF(module);
-    Py_DECREF(cls);
-    Py_DECREF(kwargs);
+    inst->cls = cls;        /* kept for fmi2Reset */
+    inst->kwargs = kwargs;
     Py_DECREF(empty);
     free(module_name);
     PyGILState_Release(gil);
@@ -407,6 +442,9 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
     Py_XDECREF(inst->slave);
     Py_XDECREF(inst->log_queue);
     Py_XDECREF(inst->strings);
+    Py_XDECREF(inst->cls);
+    Py_XDECREF(inst->kwargs);
+    free(inst->categories);
     for (int k = 0; k < REF_KINDS; k++) {
         Py_XDECREF(inst->refs[k].list);
         free(inst->refs[k].vr);
@@ -419,10 +457,35 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
 EXPORT const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 EXPORT const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* Debug logging off: only warnings and worse reach the host. On: every message, or with categories
+ * given only those (and warnings and worse, which are never withheld). */
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
 {
-    (void)on; (void)n; (void)cat;
-    return c ? fmi2OK : fmi2Error;
+    Instance *inst = (Instance *)c;
+    if (!inst)
+        return fmi2Error;
+    if (n > 0 && !cat) {
+        host_log(inst, fmi2Error, "logStatusError", "fmi2SetDebugLogging: a NULL array of categories for n > 0");
+        return fmi2Error;
+    }
+    char *joined = NULL;
+    if (on && n > 0) {
+        size_t size = 2;
+        for (size_t i = 0; i < n; i++)
+            size += (cat[i] ? strlen(cat[i]) : 0) + 1;
+        joined = malloc(size);
+        if (!joined)
+            return fmi2Error;
+        strcpy(joined, "|");
+        for (size_t i = 0; i < n; i++) {
+            strcat(joined, cat[i] ? cat[i] : "");
+            strcat(joined, "|");
+        }
+    }
+    free(inst->categories);
+    inst->categories = joined;     /* "|a|b|": the categories asked for; NULL: all */
+    inst->debug_off = !on;
+    return fmi2OK;
 }
 
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
@@ -432,6 +495,7 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2R
     PyObject *tolerance = tolDef ? PyFloat_FromDouble(tol) : (Py_INCREF(Py_None), Py_None);
     PyObject *stop = stopDef ? PyFloat_FromDouble(t1) : (Py_INCREF(Py_None), Py_None);
     status = call(inst, "setup_experiment", Py_BuildValue("(dNN)", t0, stop, tolerance), NULL);
+    inst->last_time = t0;
     END
 }
 
@@ -456,11 +520,27 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component c)
     END
 }
 
+/* Back to the state after fmi2Instantiate: a new slave of the same class with the same arguments
+ * (every start value as the model description declares it), the old one released. */
 EXPORT fmi2Status fmi2Reset(fmi2Component c)
 {
     BEGIN
-    host_log(inst, fmi2Error, "logStatusError", "fmi2Reset is not supported: free the instance and instantiate again");
-    status = fmi2Error;
+    PyObject *empty = PyTuple_New(0);
+    PyObject *fresh = empty ? PyObject_Call(inst->cls, empty, inst->kwargs) : NULL;
+    Py_XDECREF(empty);
+    if (!fresh) {
+        log_exception(inst, "fmi2Reset: creating the instance again");
+        status = fmi2Error;
+    } else {
+        flush_log(inst);
+        Py_XSETREF(inst->slave, fresh);
+        Py_CLEAR(inst->log_queue);
+        inst->log_queue = PyObject_GetAttrString(inst->slave, "log_queue");
+        if (inst->log_queue && !PyList_Check(inst->log_queue))
+            Py_CLEAR(inst->log_queue);
+        PyErr_Clear();
+        Py_CLEAR(inst->strings);
+    }
     END
 }
 
@@ -477,6 +557,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
             status = fmi2Discard;
     }
     status = with_refusal(inst, status);
+    inst->last_step = status;
+    if (status == fmi2OK || status == fmi2Warning)
+        inst->last_time = t + h;
     END
 }
 
@@ -485,6 +568,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
 #define GETTER(fmi, method, kind, name, ctype, convert)                                           \
     EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype v[])    \
     {                                                                                              \
+        if (!c || !((Instance *)c)->slave)                                                         \
+            return fmi2Error;                                                                      \
+        { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi) }                                    \
         BEGIN                                                                                      \
         PyObject *r = NULL;                                                                        \
         status = call2(inst, name, method, cached_refs(inst, kind, vr, n), NULL, &r);             \
@@ -516,6 +602,9 @@ GETTER(fmi2GetBoolean, "get_boolean", GET_BOOLEAN, s_get_boolean, fmi2Boolean,
 
 EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 {
+    if (!c || !((Instance *)c)->slave)
+        return fmi2Error;
+    { Instance *inst = (Instance *)c; ARRAYS(vr, v, "fmi2GetString") }
     BEGIN
     PyObject *r = NULL;
     status = call(inst, "get_string", Py_BuildValue("(N)", refs(vr, n)), &r);
@@ -544,6 +633,9 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
 #define SETTER(fmi, method, kind, name, ctype, convert)                                           \
     EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype v[]) \
     {                                                                                              \
+        if (!c || !((Instance *)c)->slave)                                                         \
+            return fmi2Error;                                                                      \
+        { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi) }                                    \
         BEGIN                                                                                      \
         PyObject *values = PyList_New((Py_ssize_t)n);                                              \
         for (size_t i = 0; values && i < n; i++)                                                   \
@@ -564,6 +656,9 @@ SETTER(fmi2SetBoolean, "set_boolean", SET_BOOLEAN, s_set_boolean, fmi2Boolean, P
 
 EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
 {
+    if (!c || !((Instance *)c)->slave)
+        return fmi2Error;
+    { Instance *inst = (Instance *)c; ARRAYS(vr, v, "fmi2SetString") }
     BEGIN
     PyObject *values = PyList_New((Py_ssize_t)n);
     for (size_t i = 0; values && i < n; i++)
@@ -613,13 +708,35 @@ EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueR
                                                const fmi2Integer order[], fmi2Real v[])
 { (void)vr; (void)n; (void)order; (void)v; return unsupported(c, "fmi2GetRealOutputDerivatives"); }
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+/* The steps are synchronous (canRunAsynchronuously="false"): what these report is the last step. */
 EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
-{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+{
+    if (!c || !v)
+        return fmi2Error;
+    if (k != fmi2DoStepStatus)
+        return fmi2Discard;
+    *v = ((Instance *)c)->last_step;
+    return fmi2OK;
+}
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
-{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+{
+    if (!c || !v)
+        return fmi2Error;
+    if (k != fmi2LastSuccessfulTime)
+        return fmi2Discard;
+    *v = ((Instance *)c)->last_time;
+    return fmi2OK;
+}
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
-{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+{ (void)k; return c && v ? fmi2Discard : fmi2Error; }
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
-{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+{
+    if (!c || !v)
+        return fmi2Error;
+    if (k != fmi2Terminated)
+        return fmi2Discard;
+    *v = fmi2False; /* these models never ask the master to end the simulation */
+    return fmi2OK;
+}
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
-{ (void)k; (void)v; return c ? fmi2Discard : fmi2Error; }
+{ (void)k; return c && v ? fmi2Discard : fmi2Error; }
