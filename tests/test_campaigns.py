@@ -121,12 +121,51 @@ def test_the_same_seed_gives_the_same_cases_and_another_seed_others(kind):
         assert sorted(np.floor(a * 64).astype(int)) == list(range(64))
 
 
-def test_a_worker_that_dies_in_a_case_costs_a_retry_and_after_repeated_deaths_the_case_is_crashed(tmp_path, monkeypatch):
+from distributed.diagnostics.plugin import WorkerPlugin  # noqa: E402
+
+
+class AbortInCase(WorkerPlugin):
+    """A Dask worker plugin of the test's own (no hook in the product): the worker process aborts
+    when it starts the task of case ``always`` (every attempt) or of case ``once`` (the first
+    attempt, marked by a file)."""
+    name = "abort-in-case"
+
+    def __init__(self, always: str, once: str, marker: str):
+        self.always, self.once, self.marker = always, once, marker
+
+    def setup(self, worker):
+        pass
+
+    def teardown(self, worker):
+        pass
+
+    def transition(self, key, start, finish, **kwargs):
+        if finish != "executing":
+            return
+        if self.always in str(key):
+            os.abort()
+        if self.once in str(key) and not os.path.exists(self.marker):
+            Path(self.marker).write_text("aborted once\n")
+            os.abort()
+
+
+def test_a_worker_that_dies_in_a_case_costs_a_retry_and_after_repeated_deaths_the_case_is_crashed(tmp_path):
+    import dask
+    from distributed import Client, LocalCluster
     path = write_campaign(tmp_path, retries=1)
     c = campaigns.load(path)
-    monkeypatch.setenv("ORCHESTRATOR_TEST_ABORT_CASE_ONCE", f"2:{tmp_path / 'aborted-once'}")
-    monkeypatch.setenv("ORCHESTRATOR_TEST_ABORT_CASE", "5")
-    summary = campaigns.run(c, tmp_path / "out", workers=2, progress=False, announce=lambda t: None)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    client = Client(cluster)
+    try:
+        client.register_plugin(AbortInCase(f"case-{c.cases[5].key}", f"case-{c.cases[2].key}",
+                                           str(tmp_path / "aborted-once")))
+        summary = campaigns.run(c, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False,
+                                announce=lambda t: None)
+    finally:
+        client.close()
+        cluster.close()
     rows = campaigns.read_rows(tmp_path / "out").set_index("index")
     assert (tmp_path / "aborted-once").exists()          # case 2 killed its worker once ...
     assert rows.loc[2, "status"] == "ok"                  # ... and was retried on another

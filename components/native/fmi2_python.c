@@ -287,6 +287,10 @@ static fmi2Status with_refusal(Instance *inst, fmi2Status s)
 /* Call a method; fmi2Error (logged) if it raised. The result is dropped unless wanted. */
 static fmi2Status call(Instance *inst, const char *method, PyObject *args, PyObject **result)
 {
+    if (!args && PyErr_Occurred()) { /* building the arguments failed (no memory): say so, call nothing */
+        log_exception(inst, method);
+        return fmi2Error;
+    }
     PyObject *f = PyObject_GetAttrString(inst->slave, method);
     PyObject *r = f ? PyObject_CallObject(f, args) : NULL;
     Py_XDECREF(f);
@@ -376,6 +380,10 @@ EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resource
         return NULL;
     inst->cb = *functions;
     inst->name = strdup(name ? name : "");
+    if (!inst->name) {
+        free(inst);
+        return NULL;
+    }
     PyGILState_STATE gil = PyGILState_Ensure();
     intern_names();
     char path[4096];

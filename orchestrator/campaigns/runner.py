@@ -33,10 +33,6 @@ RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json
 SUPERSEDED = "superseded.parquet"
 STATUSES = ("ok", "fault", "timeout", "crashed")
 EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling campaigns.run
-# Test-only fault injection (tests/test_campaigns.py): abort the worker process inside a case.
-ABORT_CASE = "ORCHESTRATOR_TEST_ABORT_CASE"            # "<index>": every attempt
-ABORT_CASE_ONCE = "ORCHESTRATOR_TEST_ABORT_CASE_ONCE"  # "<index>:<marker file>": the first attempt
-
 
 # --- in the worker ----------------------------------------------------------------------------------
 _systems: dict = {}
@@ -55,24 +51,12 @@ def _system(payload: dict):
     return system
 
 
-def _inject_faults(index: int) -> None:
-    if os.environ.get(ABORT_CASE) == str(index):
-        os.abort()
-    once = os.environ.get(ABORT_CASE_ONCE, "")
-    if once.split(":", 1)[0] == str(index):
-        marker = Path(once.split(":", 1)[1])
-        if not marker.exists():
-            marker.write_text("aborted once\n")
-            os.abort()
-
-
 def run_case(payload: dict) -> dict:
     """One case: simulate, compute the metrics, return its row."""
     from ..api import TIMEOUT, simulate
     from ..errors import InvalidSystem
 
     case = payload["case"]
-    _inject_faults(case["index"])
     wall0 = time.perf_counter()
     row = {"status": "ok", "reason": ""}
     log = None
