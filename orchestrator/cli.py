@@ -93,12 +93,16 @@ def cmd_run(args) -> int:
     summary = (f"{system.name}: {result.steps} steps, {result.simulated:.2f} s simulated in "
                f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time), "
                f"{result.messages} messages -> {out}")
-    warned = {}
-    for _, component, status, _ in result.log:
+    warned, last = {}, {}
+    for _, component, status, text in result.log:
         if status == 1 and component != "orchestrator":
             warned[component] = warned.get(component, 0) + 1
+            last[component] = text
     if warned:
+        # the count of messages, and each component's last one: a summary it logs at the end (the
+        # allocator's "the QP was not solved in N steps") is the line a user needs
         summary += "; warnings in /log: " + ", ".join(f"{c} {n}" for c, n in warned.items())
+        summary += "".join(f"\n  last warning of {c}: {last[c][:300]}" for c in warned)
     if result.completed:
         print(summary)
         return 0

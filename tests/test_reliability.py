@@ -214,7 +214,9 @@ def test_unsolved_qps_are_a_warning_in_the_log_and_the_summary_not_silence(tmp_p
     out = tmp_path / "run.mcap"
     assert main(["run", str(system_file(tmp_path)), "-o", str(out), "-q", "--set", "controller.gain_schedule=constant",
                  "--set", "controller.K=1e12"]) == 0
-    assert "warnings in /log: allocator" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "warnings in /log: allocator" in said
+    assert "last warning of allocator: allocator: the QP was not solved in" in said  # the count, in the summary
     messages = read_channels(out, ["/log"])["/log"]["message"]
     assert sum("the QP was not solved at t" in m for m in messages) == 1      # the first, once
     assert any("the QP was not solved in" in m and "steps" in m for m in messages)  # and the count
