@@ -120,7 +120,12 @@ def cmd_robustness(args) -> int:
     if unknown:
         print(f"error: --controllers {' '.join(unknown)}: valid are {' '.join(CONTROLLERS)}", file=sys.stderr)
         return EXIT_INVALID
-    if refused_folder(args.output):
+    if args.report_only:
+        if not Path(args.output).is_dir():  # nothing to report from: say so, make nothing
+            print(f"error: {str(args.output)[:200]}: no envelope results; run `python -m auv_study robustness` "
+                  f"first (without --report-only)", file=sys.stderr)
+            return EXIT_INVALID
+    elif refused_folder(args.output):
         return EXIT_INVALID
     return main_run(args)
 

@@ -137,5 +137,6 @@ def test_the_command_refuses_what_it_cannot_do(tmp_path, capsys):
     from auv_study.__main__ import main
     assert main(["robustness", "--report-only", "-o", str(tmp_path / "empty"), "--doc", str(tmp_path / "r.md")]) == 2
     assert "no envelope results" in capsys.readouterr().err
+    assert not (tmp_path / "empty").exists()  # refused without making the folder
     assert main(["robustness", "--controllers", "lqr", "-o", str(tmp_path)]) == 2
     assert "valid are smc-ca" in capsys.readouterr().err
