@@ -162,19 +162,56 @@ def check_runtime(fmu: Path) -> list[str]:
     return missing
 
 
+def check_python_host(fmu: Path, python: str) -> list[str]:
+    """What happens to ``fmu`` in a Python host ``python``, found by running it there: a bare ctypes
+    host (components/native/py_host.py) instantiates it and takes 10 steps, once as it is and once
+    after importing numpy first, as fmpy does. Empty: it runs in both."""
+    import subprocess
+    import tempfile
+    from fmpy import extract, read_model_description
+    host = HERE / "components" / "native" / "py_host.py"
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as err:
+        return [f"cannot read the model description ({err})"]
+    problems = []
+    with tempfile.TemporaryDirectory(prefix="auv_host_check_") as tmp:
+        folder = extract(str(fmu), tmp)
+        for extra, what in (([], "as it is"), (["--import", "numpy"], "after importing numpy, as fmpy does")):
+            try:
+                run = subprocess.run([python, str(host), folder, md.coSimulation.modelIdentifier, md.guid, *extra],
+                                     capture_output=True, text=True, timeout=120)
+            except (OSError, subprocess.TimeoutExpired) as err:
+                return [f"cannot run {python} ({err})"]
+            if run.returncode != 0:
+                said = [line.split("] ", 1)[-1] for line in run.stderr.splitlines() if line.startswith("[")]
+                problems.append(f"{what}: " + (said[-1] if said else run.stderr.strip()[-300:] or "refused"))
+    return problems
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--check-runtime", nargs="+", type=Path, metavar="FMU",
-                        help="say whether this machine has what these FMUs need in a host that is not Python")
+                        help="say whether this machine has what these FMUs need in a host that is not Python "
+                             "(with --host-python: in that Python host)")
+    parser.add_argument("--host-python", metavar="PATH",
+                        help="with --check-runtime: run each FMU in this Python, as a Python host (fmpy, "
+                             "OMSimulator's venv) would, and say what happened")
     parser.add_argument("names", nargs="*", default=list(FMU_NAMES), help="FMUs to build (default: all)")
     parser.add_argument("--dest", type=Path, default=HERE / "fmus", help="output folder (default: fmus/)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = parser.parse_args(argv)
+    if args.check_runtime and args.host_python:
+        problems = {fmu: check_python_host(fmu, args.host_python) for fmu in args.check_runtime}
+        for fmu, said in problems.items():
+            print(f"{fmu}: " + (f"runs in the Python host {args.host_python}" if not said else
+                                f"in the Python host {args.host_python}: " + "; ".join(said)))
+        return 1 if any(problems.values()) else 0
     if args.check_runtime:
         problems = {fmu: check_runtime(fmu) for fmu in args.check_runtime}
         for fmu, missing in problems.items():
-            print(f"{fmu}: " + ("ready for any FMI host on this machine" if not missing else
-                                "this machine lacks " + "; ".join(missing)))
+            print(f"{fmu}: " + ("ready for any FMI host that is not Python on this machine (a Python host: "
+                                "--host-python PATH)" if not missing else "this machine lacks " + "; ".join(missing)))
         return 1 if any(problems.values()) else 0
     built = build(args.dest, tuple(args.names), force=args.force)
     if not built:

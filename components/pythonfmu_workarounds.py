@@ -129,6 +129,13 @@ def python_runtime() -> str:
              f"version={sys.version_info.major}.{sys.version_info.minor}", f"library={library}",
              f"home={sys.base_prefix}", f"packages={' '.join(PACKAGES)}"]
     lines += [f"path={p}" for p in dict.fromkeys(paths)]
+    # In a Python host that has imported one of these already, another version of it is refused.
+    from importlib.metadata import PackageNotFoundError, version
+    for pkg in PACKAGES:
+        try:
+            lines.append(f"package_version={pkg}={version(pkg)}")
+        except PackageNotFoundError:
+            pass
     return "\n".join(lines) + "\n"
 
 

@@ -134,3 +134,47 @@ def test_refusing_and_succeeding_runs_of_the_orchestrator_from_an_awkward_tempor
                              capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert refused.returncode == 1, refused.stderr
     assert "'switching' = 'cubic'" in refused.stderr
+
+
+PY_HOST = ROOT / "components" / "native" / "py_host.py"
+
+
+def other_minor_python():
+    """A Python of another minor version than this one, if the machine has one."""
+    import glob
+    mine = f"{sys.version_info.major}.{sys.version_info.minor}"
+    candidates = [shutil.which(f"python3.{m}") for m in range(8, 16)]
+    candidates += sorted(glob.glob(os.path.expanduser("~/.pyenv/versions/3.*/bin/python3")))
+    for exe in filter(None, candidates):
+        out = subprocess.run([exe, "-c", "import sys; print('%d.%d' % sys.version_info[:2])"],
+                             capture_output=True, text=True)
+        if out.returncode == 0 and out.stdout.strip() != mine:
+            return exe, out.stdout.strip()
+    return None, None
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
+def test_a_python_host_without_the_packages_finds_them_and_refuses_what_cannot_share_a_process(unpacked):
+    md = read_model_description(str(fmu_path("Plant")))
+    args = [str(PY_HOST), str(unpacked["Plant"]), md.coSimulation.modelIdentifier, md.guid]
+    # -I -S: no site-packages, so no numpy or piqp of the host's own (as in OMSimulator's venv)
+    bare = subprocess.run([sys.executable, "-I", "-S", *args], capture_output=True, text=True, timeout=120)
+    assert bare.returncode == 0 and bare.stdout.strip() == "ok", bare.stderr
+    fake = subprocess.run([sys.executable, "-I", "-S", *args, "--fake-numpy", "1.0.0"], capture_output=True,
+                          text=True, timeout=120)
+    import numpy
+    assert fake.returncode == 1
+    assert f"has imported numpy 1.0.0, and this FMU was built with numpy {numpy.__version__}" in fake.stderr
+    # --check-runtime --host-python says what happens, because it makes it happen
+    check = [sys.executable, str(ROOT / "build_fmus.py"), "--check-runtime", str(fmu_path("Plant")), "--host-python"]
+    said = subprocess.run([*check, sys.executable], capture_output=True, text=True, timeout=300)
+    assert said.returncode == 0 and "runs in the Python host" in said.stdout, said.stdout + said.stderr
+    other, version = other_minor_python()
+    if other is None:
+        pytest.skip("no Python of another minor version on this machine")
+    wrong = subprocess.run([other, "-I", "-S", *args], capture_output=True, text=True, timeout=120)
+    mine = f"{sys.version_info.major}.{sys.version_info.minor}"
+    assert wrong.returncode == 1
+    assert f"built for Python {mine}, and the host process runs Python {version}" in wrong.stderr
+    said = subprocess.run([*check, other], capture_output=True, text=True, timeout=300)
+    assert said.returncode == 1 and f"built for Python {mine}, and the host process runs Python {version}" in said.stdout

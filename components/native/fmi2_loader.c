@@ -101,8 +101,9 @@ static int whoami(char *folder, size_t nf, char *stem, size_t ns)
 }
 
 typedef struct {
-    char version[32], library[4096], home[4096], paths[16384], packages[1024];
+    char version[32], library[4096], home[4096], paths[16384], packages[1024], versions[1024];
 } Runtime;
+typedef int host_paths_fn(const char *paths, const char *versions, char *err, size_t n);
 
 static void read_runtime(const char *resources, Runtime *rt)
 {
@@ -122,6 +123,10 @@ static void read_runtime(const char *resources, Runtime *rt)
             else if (!strcmp(key, "library")) snprintf(rt->library, sizeof rt->library, "%s", value);
             else if (!strcmp(key, "home")) snprintf(rt->home, sizeof rt->home, "%s", value);
             else if (!strcmp(key, "packages")) snprintf(rt->packages, sizeof rt->packages, "%s", value);
+            else if (!strcmp(key, "package_version")) {
+                size_t used = strlen(rt->versions);
+                snprintf(rt->versions + used, sizeof rt->versions - used, "%s%s", used ? " " : "", value);
+            }
             else if (!strcmp(key, "path")) {
                 size_t used = strlen(rt->paths);
                 snprintf(rt->paths + used, sizeof rt->paths - used, "%s%s", used ? ":" : "", value);
@@ -200,6 +205,15 @@ static const char *load(const char *resources, const char *folder, Runtime *rt, 
                  "FMU_PYTHON_HOME and FMU_PYTHON_PATH point elsewhere", start ? err : "fmu_python_start missing",
                  rt->version, rt->home, rt->packages[0] ? rt->packages : "it imports");
         return why;
+    }
+    if (hosted) {
+        /* A Python host: the packages it lacks come from the recorded folders, after its own path;
+         * one it has imported in another version is refused (two versions cannot share a process). */
+        host_paths_fn *extend = (host_paths_fn *)dlsym(lib, "fmu_python_host_paths");
+        if (!extend || extend(rt->paths, rt->versions, err, sizeof err) != 0) {
+            snprintf(why, n, "%s", extend ? err : "fmu_python_host_paths missing");
+            return why;
+        }
     }
     implementation = lib;
     return NULL;

@@ -113,6 +113,49 @@ static void put_first_on_path(const char *folder)
     PyErr_Clear();
 }
 
+/* In a Python host: the recorded package folders after the host's own sys.path (what the host lacks
+ * is found there, what it has stays its own), unless it has imported one of the packages in
+ * another version than the FMU was built with ("numpy=2.4.6 piqp=0.7.2"). 0, or -1 with why. */
+EXPORT int fmu_python_host_paths(const char *paths, const char *versions, char *err, size_t n)
+{
+    PyGILState_STATE gil = PyGILState_Ensure();
+    int failed = 0;
+    char *copy = strdup(versions ? versions : ""), *save = NULL;
+    PyObject *modules = PySys_GetObject("modules"); /* borrowed */
+    for (char *item = copy ? strtok_r(copy, " ", &save) : NULL; item && !failed; item = strtok_r(NULL, " ", &save)) {
+        char *eq = strchr(item, '=');
+        if (!eq)
+            continue;
+        *eq = '\0';
+        PyObject *module = modules ? PyDict_GetItemString(modules, item) : NULL; /* borrowed */
+        PyObject *v = module ? PyObject_GetAttrString(module, "__version__") : NULL;
+        const char *have = v && PyUnicode_Check(v) ? PyUnicode_AsUTF8(v) : NULL;
+        if (have && strcmp(have, eq + 1) != 0) {
+            snprintf(err, n, "the host process has imported %s %s, and this FMU was built with %s %s: two "
+                     "versions of a compiled package cannot share one process. Run the FMU in a host with %s "
+                     "%s, or rebuild the FMUs with the host's Python (python -m build_fmus)",
+                     item, have, item, eq + 1, item, eq + 1);
+            failed = 1;
+        }
+        Py_XDECREF(v);
+        PyErr_Clear();
+    }
+    free(copy);
+    PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
+    char *folders = failed ? NULL : strdup(paths ? paths : "");
+    save = NULL;
+    for (char *p = folders ? strtok_r(folders, ":", &save) : NULL; p && sys_path; p = strtok_r(NULL, ":", &save)) {
+        PyObject *s = *p ? PyUnicode_DecodeFSDefault(p) : NULL;
+        if (s && PySequence_Contains(sys_path, s) == 0)
+            PyList_Append(sys_path, s);
+        Py_XDECREF(s);
+    }
+    free(folders);
+    PyErr_Clear();
+    PyGILState_Release(gil);
+    return failed ? -1 : 0;
+}
+
 /* 0 when an interpreter runs (already, or started here); else -1 with the reason in err. */
 EXPORT int fmu_python_start(const char *home, const char *paths, char *err, size_t n)
 {
