@@ -106,6 +106,9 @@ class ParameterError(ValueError):
         super().__init__(f"parameter '{name}' = {value!r} is invalid: valid is {valid}")
         self.name, self.value, self.valid = name, value, valid
 
+    def __reduce__(self):  # whole across processes (a worker's refusal reaches the caller)
+        return (ParameterError, (self.name, self.value, self.valid))
+
     def renamed(self, name: str) -> "ParameterError":
         """The same refusal under the name the FMU gives the parameter."""
         return ParameterError(name, self.value, self.valid)

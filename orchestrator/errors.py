@@ -44,6 +44,10 @@ class InvalidSystem(Exception):
         super().__init__("\n".join(problems.errors))
         self.problems = problems
 
+    def __reduce__(self):
+        # whole across processes (a worker's refusal reaches the caller as it was raised)
+        return (InvalidSystem, (self.problems,))
+
 
 class RunFailed(Exception):
     """The simulation stopped on a fault; the log up to it is in the MCAP file."""

@@ -8,6 +8,7 @@ import json
 import os
 import threading
 import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -362,3 +363,17 @@ def test_fmi2reset_gives_the_same_run_again_in_fmpy(name):
     fmu.terminate()
     fmu.freeInstance()
     assert runs[0] == runs[1]
+
+
+def test_refusals_survive_the_trip_back_from_a_worker_process():
+    """A worker's InvalidSystem or ParameterError reaches the caller whole (pickled by the process
+    pool of reproduce and by Dask)."""
+    import pickle
+    from components.physics import ParameterError
+    from orchestrator.errors import Problems
+    problems = Problems(Path("x.json"))
+    problems.error("$.experiment.step", "bad")
+    err = pickle.loads(pickle.dumps(orchestrator.InvalidSystem(problems)))
+    assert isinstance(err, orchestrator.InvalidSystem) and err.problems.errors == problems.errors
+    again = pickle.loads(pickle.dumps(ParameterError("lambda", -1.0, "> 0")))
+    assert str(again) == "parameter 'lambda' = -1.0 is invalid: valid is > 0" and again.name == "lambda"
