@@ -133,19 +133,25 @@ def cmd_robustness(args) -> int:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m auv_study",
                                 description="The AUV heading loop: metrics, figures, the paper's comparison.")
+    from orchestrator.cli import PrintVersion
+
+    class StudyVersion(PrintVersion):
+        name = "auv_study"
+    p.add_argument("--version", action=StudyVersion, nargs=0,
+                   help="the versions of this package, Python, fmpy, pythonfmu, piqp and numpy")
     sub = p.add_subparsers(dest="command", required=True)
     met = sub.add_parser("metrics", help="settling time, overshoot, IAE, effort, saturation ... of runs")
-    met.add_argument("files", nargs="+", metavar="RUN.mcap")
+    met.add_argument("files", nargs="+", metavar="RUN.mcap", help="logs of heading-loop runs")
     met.add_argument("--window", metavar="A:B", help="time window in s (default: the whole run)")
     met.add_argument("--hold", type=float, default=5.0, metavar="S",
                      help="a settling counts only if the heading then stays in its band for S s and to the "
                           "window's end (default 5)")
-    met.add_argument("--json", action="store_true")
+    met.add_argument("--json", action="store_true", help="print the metrics as JSON")
     met.set_defaults(func=cmd_metrics)
 
     plo = sub.add_parser("plot", help="the paper's figures of one or more runs, overlaid per scenario")
-    plo.add_argument("files", nargs="+", metavar="RUN.mcap")
-    plo.add_argument("-o", "--output", required=True, metavar="DIR")
+    plo.add_argument("files", nargs="+", metavar="RUN.mcap", help="logs of heading-loop runs, overlaid per scenario")
+    plo.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the figures")
     plo.set_defaults(func=cmd_plot)
 
     bnd = sub.add_parser("bound", help="the physical limit: the shortest settling time of a heading step (CasADi)")
@@ -154,7 +160,7 @@ def parser() -> argparse.ArgumentParser:
     bnd.add_argument("--band-deg", type=float, default=1.0, help="the settling band, deg (default 1)")
     bnd.add_argument("--disturbance", action="store_true", help="with the plant's sinusoidal disturbance")
     bnd.add_argument("--disturbance-t0", type=float, default=0.0, help="the time the step starts at (its phase)")
-    bnd.add_argument("--json", action="store_true")
+    bnd.add_argument("--json", action="store_true", help="print the bound as JSON")
     bnd.set_defaults(func=cmd_bound)
 
     rob = sub.add_parser("robustness", help="the speed envelope and model-uncertainty campaigns of every "
@@ -171,7 +177,8 @@ def parser() -> argparse.ArgumentParser:
     rob.set_defaults(func=cmd_robustness)
 
     rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")
-    rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR")
+    rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR",
+                     help="folder for the logs, figures, summary.md and metrics.json (default runs/reproduce)")
     rep.set_defaults(func=cmd_reproduce)
     return p
 

@@ -278,10 +278,30 @@ def cmd_campaign_rerun(args) -> int:
     return 0 if result.completed else (result.exit_code or EXIT_FAILED)
 
 
+class PrintVersion(argparse.Action):
+    """--version: one line, unwrapped, then exit 0 (argparse's own wraps it at the terminal width)."""
+    name = "orchestrator"
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_line().replace("orchestrator", self.name, 1))
+        parser.exit()
+
+
+def version_line() -> str:
+    """One line: this package's version and those of what it runs on."""
+    from . import __version__
+    from .campaigns.runner import versions
+    v = versions()
+    return (f"orchestrator {__version__} (auv-heading-cosim {v['auv-heading-cosim']}); Python {v['python']}; "
+            + "; ".join(f"{k} {v[k]}" for k in ("fmpy", "pythonfmu", "piqp", "numpy")))
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m orchestrator",
                                 description="Fixed-step co-simulation: FMUs connected by a system file, "
                                             "stepped by fmpy, logged to MCAP.")
+    p.add_argument("--version", action=PrintVersion, nargs=0,
+                   help="the versions of this package, Python, fmpy, pythonfmu, piqp and numpy")
     sub = p.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="build missing FMUs, validate and run a system file")
@@ -298,27 +318,27 @@ def parser() -> argparse.ArgumentParser:
     run.set_defaults(func=cmd_run)
 
     val = sub.add_parser("validate", help="check a system file against its FMUs without running it")
-    val.add_argument("file")
+    val.add_argument("file", help="system file (.json, .ssp, .ssd)")
     val.set_defaults(func=cmd_validate)
 
     inf = sub.add_parser("info", help="channels, message counts, time range and metadata of a log")
-    inf.add_argument("file")
-    inf.add_argument("--json", action="store_true")
+    inf.add_argument("file", help="an MCAP log (RUN.mcap)")
+    inf.add_argument("--json", action="store_true", help="print the summary as JSON")
     inf.set_defaults(func=cmd_info)
 
     rec = sub.add_parser("recover", help="rebuild a valid MCAP file from a run that was killed")
-    rec.add_argument("file")
-    rec.add_argument("-o", "--output", required=True)
+    rec.add_argument("file", help="the killed run's log (RUN.mcap.<pid>.partial)")
+    rec.add_argument("-o", "--output", required=True, metavar="FIXED.mcap", help="the finished log to write")
     rec.set_defaults(func=cmd_recover)
 
     ssp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive (runs in libcosim)")
-    ssp.add_argument("file")
-    ssp.add_argument("-o", "--output", required=True, metavar="SYSTEM.ssp")
+    ssp.add_argument("file", help="system file (ssp/*.json)")
+    ssp.add_argument("-o", "--output", required=True, metavar="SYSTEM.ssp", help="the archive to write")
     ssp.set_defaults(func=cmd_export_ssp)
 
     con = sub.add_parser("export-container", help="the whole loop as one FMU (fmu-manipulation-toolbox)")
-    con.add_argument("file")
-    con.add_argument("-o", "--output", required=True, metavar="LOOP.fmu")
+    con.add_argument("file", help="system file (ssp/*.json)")
+    con.add_argument("-o", "--output", required=True, metavar="LOOP.fmu", help="the container FMU to write")
     con.set_defaults(func=cmd_export_container)
 
     camp = sub.add_parser("campaign", help="parameter sweeps, designs of experiments, Monte Carlo (on Dask)")
@@ -338,15 +358,15 @@ def parser() -> argparse.ArgumentParser:
                         help=f"refuse a design of more than N cases (default {DEFAULT_MAX_CASES:,})")
     cval.set_defaults(func=cmd_campaign_validate)
     cst = csub.add_parser("status", help="counts by status, time used and left, slowest and failed cases")
-    cst.add_argument("dir")
+    cst.add_argument("dir", help="a campaign's results folder (the -o of campaign run)")
     cst.set_defaults(func=cmd_campaign_status)
     crep = csub.add_parser("report", help="DIR/report.md with tables and figures")
-    crep.add_argument("dir")
+    crep.add_argument("dir", help="a campaign's results folder (the -o of campaign run)")
     crep.set_defaults(func=cmd_campaign_report)
     crer = csub.add_parser("rerun", help="one case again as a single run with the full MCAP log")
-    crer.add_argument("dir")
+    crer.add_argument("dir", help="a campaign's results folder (the -o of campaign run)")
     crer.add_argument("case", help="the case's index or hash")
-    crer.add_argument("-o", "--output", required=True, metavar="CASE.mcap")
+    crer.add_argument("-o", "--output", required=True, metavar="CASE.mcap", help="the log of the run to write")
     crer.set_defaults(func=cmd_campaign_rerun)
     return p
 

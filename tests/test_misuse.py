@@ -377,3 +377,27 @@ def test_refusals_survive_the_trip_back_from_a_worker_process():
     assert isinstance(err, orchestrator.InvalidSystem) and err.problems.errors == problems.errors
     again = pickle.loads(pickle.dumps(ParameterError("lambda", -1.0, "> 0")))
     assert str(again) == "parameter 'lambda' = -1.0 is invalid: valid is > 0" and again.name == "lambda"
+
+
+def test_both_entry_points_say_their_versions_and_every_argument_has_help(capsys):
+    import argparse
+    import fmpy
+    from auv_study.__main__ import main as study_main
+    from auv_study.__main__ import parser as study_parser
+    from orchestrator.cli import parser as master_parser
+    for entry, word in ((main, "orchestrator"), (study_main, "auv_study")):
+        with pytest.raises(SystemExit) as done:
+            entry(["--version"])
+        line = capsys.readouterr().out.strip()
+        assert done.value.code == 0 and "\n" not in line
+        assert line.startswith(f"{word} {orchestrator.__version__}") and f"fmpy {fmpy.__version__}" in line
+        assert "pythonfmu" in line and "piqp" in line and "Python 3." in line
+
+    def silent(p, path):
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sub in a.choices.items():
+                    yield from silent(sub, path + [name])
+            elif not a.help:
+                yield " ".join(path + [a.dest])
+    assert not list(silent(master_parser(), ["orchestrator"])) + list(silent(study_parser(), ["auv_study"]))
