@@ -96,8 +96,13 @@ def cmd_bound(args) -> int:
         print("error: valid are --speed >= 0 m/s, 0 < |--step-deg| <= 360 and 0 < --band-deg < |--step-deg|",
               file=sys.stderr)
         return EXIT_INVALID
+    import time
+    started = time.monotonic()
+    print(f"bound: solving the optimal control problem (CasADi, IPOPT) for {args.step_deg:g} deg at "
+          f"{args.speed:g} m/s ...", file=sys.stderr, flush=True)
     b = minimum_settling_time(math.radians(args.step_deg), args.speed, math.radians(args.band_deg),
                               disturbance=args.disturbance, disturbance_time0=args.disturbance_t0)
+    print(f"bound: {b.status} in {time.monotonic() - started:.1f} s", file=sys.stderr, flush=True)
     if b.status != "solved":
         print(f"failed: {b.status}", file=sys.stderr)
         return EXIT_FAILED

@@ -45,12 +45,18 @@ def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs
         from tqdm import tqdm
         bar = tqdm(total=len(logs), desc="reproduce", unit="run", file=sys.stderr)
     # fork: the workers start at once, with the FMUs already built by this process
+    import time
+    started, done = time.monotonic(), 0
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
-        futures = [pool.submit(_run, str(ssp_dir / f"{n}.json"), str(logs[n])) for n in logs]
+        futures = {pool.submit(_run, str(ssp_dir / f"{n}.json"), str(logs[n])): n for n in logs}
         for future in as_completed(futures):
             future.result()
+            done += 1
             if bar is not None:
                 bar.update(1)
+            else:  # off a terminal: one line a run, for a log file or CI
+                print(f"reproduce: {futures[future]} done ({done} of {len(logs)}, {time.monotonic() - started:.0f} s)",
+                      file=sys.stderr, flush=True)
     if bar is not None:
         bar.close()
     return logs
@@ -106,6 +112,8 @@ def claims(m: dict[str, Metrics], logs: dict[str, Path]) -> list[tuple[str, str,
 def reproduce(out: Path, progress: bool = True) -> Path:
     out = Path(out)
     logs = run_all(out, progress=progress)
+    if not progress:
+        print("reproduce: metrics, figures and the bound (CasADi) ...", file=sys.stderr, flush=True)
     m = {name: run_metrics(path, WINDOWS[name.split("_")[0]]) for name, path in logs.items()}
     from .plotting import plot
     # The paper's gains limit-cycle over the whole run: their own figures, beside SMC-CA.

@@ -99,8 +99,11 @@ def test_a_factor_no_set_uses_still_makes_distinct_cases_and_resume_runs_none_ag
     c = campaigns.load(write(tmp_path, doc))
     assert len({k.key for k in c.cases}) == 4
     out = tmp_path / "out"
-    assert campaigns.run(c, out, workers=1, progress=False, announce=lambda t: None)["ran"] == 4
+    said = []
+    assert campaigns.run(c, out, workers=1, progress=False, announce=said.append)["ran"] == 4
     assert len(campaigns.read_rows(out)) == 4
+    # off a terminal the campaign says where it is: a line at every tenth of its cases
+    assert any(line.startswith("small: 4 of 4 cases (0 not ok)") for line in said), said
     assert campaigns.run(c, out, workers=1, resume=True, progress=False, announce=lambda t: None)["ran"] == 0
 
 

@@ -400,6 +400,8 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
             bar = tqdm(total=len(todo), desc=campaign.name, unit="case", file=sys.stderr)
         by_key = {}
         futures = []
+        started = time.monotonic()
+        milestones = {max(1, round(len(todo) * k / 10)) for k in range(1, 11)}
         for case in todo:
             payload = {**common, "case": {"index": case.index, "key": case.key, "factors": case.factors,
                                           "parameters": case.parameters}}
@@ -425,9 +427,13 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
             except CampaignError as err:
                 write_error = err
                 break
+            done_now = sum(counts.values())
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=sum(v for k, v in counts.items() if k != "ok"), refresh=False)
+            elif done_now in milestones:  # off a terminal: a line at every tenth, for a log file or CI
+                announce(f"{campaign.name}: {done_now} of {len(todo)} cases ({done_now - counts['ok']} not ok), "
+                         f"{time.monotonic() - started:.0f} s")
     except KeyboardInterrupt:
         interrupted = True
     finally:
