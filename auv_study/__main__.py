@@ -96,8 +96,13 @@ def cmd_bound(args) -> int:
         print("error: valid are --speed >= 0 m/s, 0 < |--step-deg| <= 360 and 0 < --band-deg < |--step-deg|",
               file=sys.stderr)
         return EXIT_INVALID
+    import time
+    started = time.monotonic()
+    print(f"bound: solving the optimal control problem (CasADi, IPOPT) for {args.step_deg:g} deg at "
+          f"{args.speed:g} m/s ...", file=sys.stderr, flush=True)
     b = minimum_settling_time(math.radians(args.step_deg), args.speed, math.radians(args.band_deg),
                               disturbance=args.disturbance, disturbance_time0=args.disturbance_t0)
+    print(f"bound: {b.status} in {time.monotonic() - started:.1f} s", file=sys.stderr, flush=True)
     if b.status != "solved":
         print(f"failed: {b.status}", file=sys.stderr)
         return EXIT_FAILED
@@ -120,7 +125,12 @@ def cmd_robustness(args) -> int:
     if unknown:
         print(f"error: --controllers {' '.join(unknown)}: valid are {' '.join(CONTROLLERS)}", file=sys.stderr)
         return EXIT_INVALID
-    if refused_folder(args.output):
+    if args.report_only:
+        if not Path(args.output).is_dir():  # nothing to report from: say so, make nothing
+            print(f"error: {str(args.output)[:200]}: no envelope results; run `python -m auv_study robustness` "
+                  f"first (without --report-only)", file=sys.stderr)
+            return EXIT_INVALID
+    elif refused_folder(args.output):
         return EXIT_INVALID
     return main_run(args)
 
@@ -128,19 +138,25 @@ def cmd_robustness(args) -> int:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m auv_study",
                                 description="The AUV heading loop: metrics, figures, the paper's comparison.")
+    from orchestrator.cli import PrintVersion
+
+    class StudyVersion(PrintVersion):
+        name = "auv_study"
+    p.add_argument("--version", action=StudyVersion, nargs=0,
+                   help="the versions of this package, Python, fmpy, pythonfmu, piqp and numpy")
     sub = p.add_subparsers(dest="command", required=True)
     met = sub.add_parser("metrics", help="settling time, overshoot, IAE, effort, saturation ... of runs")
-    met.add_argument("files", nargs="+", metavar="RUN.mcap")
+    met.add_argument("files", nargs="+", metavar="RUN.mcap", help="logs of heading-loop runs")
     met.add_argument("--window", metavar="A:B", help="time window in s (default: the whole run)")
     met.add_argument("--hold", type=float, default=5.0, metavar="S",
                      help="a settling counts only if the heading then stays in its band for S s and to the "
                           "window's end (default 5)")
-    met.add_argument("--json", action="store_true")
+    met.add_argument("--json", action="store_true", help="print the metrics as JSON")
     met.set_defaults(func=cmd_metrics)
 
     plo = sub.add_parser("plot", help="the paper's figures of one or more runs, overlaid per scenario")
-    plo.add_argument("files", nargs="+", metavar="RUN.mcap")
-    plo.add_argument("-o", "--output", required=True, metavar="DIR")
+    plo.add_argument("files", nargs="+", metavar="RUN.mcap", help="logs of heading-loop runs, overlaid per scenario")
+    plo.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the figures")
     plo.set_defaults(func=cmd_plot)
 
     bnd = sub.add_parser("bound", help="the physical limit: the shortest settling time of a heading step (CasADi)")
@@ -149,7 +165,7 @@ def parser() -> argparse.ArgumentParser:
     bnd.add_argument("--band-deg", type=float, default=1.0, help="the settling band, deg (default 1)")
     bnd.add_argument("--disturbance", action="store_true", help="with the plant's sinusoidal disturbance")
     bnd.add_argument("--disturbance-t0", type=float, default=0.0, help="the time the step starts at (its phase)")
-    bnd.add_argument("--json", action="store_true")
+    bnd.add_argument("--json", action="store_true", help="print the bound as JSON")
     bnd.set_defaults(func=cmd_bound)
 
     rob = sub.add_parser("robustness", help="the speed envelope and model-uncertainty campaigns of every "
@@ -166,7 +182,8 @@ def parser() -> argparse.ArgumentParser:
     rob.set_defaults(func=cmd_robustness)
 
     rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")
-    rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR")
+    rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR",
+                     help="folder for the logs, figures, summary.md and metrics.json (default runs/reproduce)")
     rep.set_defaults(func=cmd_reproduce)
     return p
 

@@ -103,7 +103,7 @@ def compile_native_layer(native: Path, workdir: Path, quiet: bool) -> tuple[Path
     loader, implementation = workdir / "loader.so", workdir / IMPLEMENTATION
     # The loader must export the fmi2 functions: it is built without -fvisibility=hidden.
     subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}",
-                    f'-DIMPLEMENTATION="{IMPLEMENTATION}"', str(native / LOADER_SOURCE), "-o", str(loader), "-ldl"],
+                    f'-DIMPLEMENTATION="{IMPLEMENTATION}"', str(native / LOADER_SOURCE), "-o", str(loader), "-ldl", "-pthread"],
                    check=True)
     subprocess.run([compiler, *flags, f"-I{python_headers}", str(native / IMPLEMENTATION_SOURCE), "-o",
                     str(implementation)], check=True)
@@ -129,6 +129,13 @@ def python_runtime() -> str:
              f"version={sys.version_info.major}.{sys.version_info.minor}", f"library={library}",
              f"home={sys.base_prefix}", f"packages={' '.join(PACKAGES)}"]
     lines += [f"path={p}" for p in dict.fromkeys(paths)]
+    # In a Python host that has imported one of these already, another version of it is refused.
+    from importlib.metadata import PackageNotFoundError, version
+    for pkg in PACKAGES:
+        try:
+            lines.append(f"package_version={pkg}={version(pkg)}")
+        except PackageNotFoundError:
+            pass
     return "\n".join(lines) + "\n"
 
 

@@ -13,7 +13,19 @@ from pathlib import Path
 from .api import check, load, simulate
 from .errors import InvalidSystem, Problems
 from .master.result import EXIT_FAILED, EXIT_INVALID
+from .campaigns.design import DEFAULT_MAX_CASES
 from .systems import parse_assignment
+
+
+def _positive_int(text: str) -> int:
+    """An argparse type: a whole number >= 1 (its error names what is valid)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: valid is a whole number >= 1") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value}: valid is a whole number >= 1")
+    return value
 
 
 def _print_problems(problems: Problems) -> None:
@@ -81,12 +93,16 @@ def cmd_run(args) -> int:
     summary = (f"{system.name}: {result.steps} steps, {result.simulated:.2f} s simulated in "
                f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time), "
                f"{result.messages} messages -> {out}")
-    warned = {}
-    for _, component, status, _ in result.log:
+    warned, last = {}, {}
+    for _, component, status, text in result.log:
         if status == 1 and component != "orchestrator":
             warned[component] = warned.get(component, 0) + 1
+            last[component] = text
     if warned:
+        # the count of messages, and each component's last one: a summary it logs at the end (the
+        # allocator's "the QP was not solved in N steps") is the line a user needs
         summary += "; warnings in /log: " + ", ".join(f"{c} {n}" for c, n in warned.items())
+        summary += "".join(f"\n  last warning of {c}: {last[c][:300]}" for c in warned)
     if result.completed:
         print(summary)
         return 0
@@ -179,7 +195,7 @@ def cmd_export_container(args) -> int:
 def cmd_campaign_validate(args) -> int:
     from . import campaigns
     try:
-        c = campaigns.load(args.file)
+        c = campaigns.load(args.file, max_cases=args.max_cases)
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
@@ -192,7 +208,7 @@ def cmd_campaign_validate(args) -> int:
 def cmd_campaign_run(args) -> int:
     from . import campaigns
     try:
-        c = campaigns.load(args.file)
+        c = campaigns.load(args.file, max_cases=args.max_cases)
         summary = campaigns.run(c, Path(args.output), workers=args.workers, scheduler=args.scheduler,
                                 resume=args.resume, announce=lambda text: print(text, file=sys.stderr))
     except InvalidSystem as err:
@@ -212,9 +228,10 @@ def cmd_campaign_run(args) -> int:
 
 def _on_campaign_dir(args, describe) -> int:
     """``describe(DIR)``'s text printed; a folder that holds no campaign is exit 2."""
+    from .campaigns import CampaignError
     try:
         print(describe(Path(args.dir)))
-    except FileNotFoundError as err:
+    except (FileNotFoundError, CampaignError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID
     return 0
@@ -237,7 +254,7 @@ def cmd_campaign_rerun(args) -> int:
     try:
         record, _ = load_dir(Path(args.dir))
         c = campaigns.load(record["file"], check_cases=False)
-    except (FileNotFoundError, InvalidSystem) as err:
+    except (FileNotFoundError, InvalidSystem, campaigns.CampaignError) as err:
         if isinstance(err, InvalidSystem):
             _print_problems(err.problems)
         else:
@@ -248,8 +265,12 @@ def cmd_campaign_rerun(args) -> int:
         print(f"error: no case {args.case!r} in {args.dir}: give its index (0..{len(c.cases) - 1}) or its hash",
               file=sys.stderr)
         return EXIT_INVALID
-    result = simulate(c.system.with_parameters(case.parameters), output=Path(args.output),
-                      record=signals(c.metrics), progress=True, handle_signals=True)
+    try:
+        result = simulate(c.system.with_parameters(case.parameters), output=Path(args.output),
+                          record=signals(c.metrics), progress=True, handle_signals=True)
+    except InvalidSystem as err:  # an output that is a folder, an input, a foreign file
+        _print_problems(err.problems)
+        return EXIT_INVALID
     for name, value in compute(result, c.metrics).items():
         print(f"  {name} = {value:.6g}")
     print(f"case {case.index} ({case.key}): {'completed' if result.completed else 'failed: ' + result.reason}, "
@@ -257,10 +278,30 @@ def cmd_campaign_rerun(args) -> int:
     return 0 if result.completed else (result.exit_code or EXIT_FAILED)
 
 
+class PrintVersion(argparse.Action):
+    """--version: one line, unwrapped, then exit 0 (argparse's own wraps it at the terminal width)."""
+    name = "orchestrator"
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_line().replace("orchestrator", self.name, 1))
+        parser.exit()
+
+
+def version_line() -> str:
+    """One line: this package's version and those of what it runs on."""
+    from . import __version__
+    from .campaigns.runner import versions
+    v = versions()
+    return (f"orchestrator {__version__} (auv-heading-cosim {v['auv-heading-cosim']}); Python {v['python']}; "
+            + "; ".join(f"{k} {v[k]}" for k in ("fmpy", "pythonfmu", "piqp", "numpy")))
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m orchestrator",
                                 description="Fixed-step co-simulation: FMUs connected by a system file, "
                                             "stepped by fmpy, logged to MCAP.")
+    p.add_argument("--version", action=PrintVersion, nargs=0,
+                   help="the versions of this package, Python, fmpy, pythonfmu, piqp and numpy")
     sub = p.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="build missing FMUs, validate and run a system file")
@@ -277,27 +318,27 @@ def parser() -> argparse.ArgumentParser:
     run.set_defaults(func=cmd_run)
 
     val = sub.add_parser("validate", help="check a system file against its FMUs without running it")
-    val.add_argument("file")
+    val.add_argument("file", help="system file (.json, .ssp, .ssd)")
     val.set_defaults(func=cmd_validate)
 
     inf = sub.add_parser("info", help="channels, message counts, time range and metadata of a log")
-    inf.add_argument("file")
-    inf.add_argument("--json", action="store_true")
+    inf.add_argument("file", help="an MCAP log (RUN.mcap)")
+    inf.add_argument("--json", action="store_true", help="print the summary as JSON")
     inf.set_defaults(func=cmd_info)
 
     rec = sub.add_parser("recover", help="rebuild a valid MCAP file from a run that was killed")
-    rec.add_argument("file")
-    rec.add_argument("-o", "--output", required=True)
+    rec.add_argument("file", help="the killed run's log (RUN.mcap.<pid>.partial)")
+    rec.add_argument("-o", "--output", required=True, metavar="FIXED.mcap", help="the finished log to write")
     rec.set_defaults(func=cmd_recover)
 
     ssp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive (runs in libcosim)")
-    ssp.add_argument("file")
-    ssp.add_argument("-o", "--output", required=True, metavar="SYSTEM.ssp")
+    ssp.add_argument("file", help="system file (ssp/*.json)")
+    ssp.add_argument("-o", "--output", required=True, metavar="SYSTEM.ssp", help="the archive to write")
     ssp.set_defaults(func=cmd_export_ssp)
 
     con = sub.add_parser("export-container", help="the whole loop as one FMU (fmu-manipulation-toolbox)")
-    con.add_argument("file")
-    con.add_argument("-o", "--output", required=True, metavar="LOOP.fmu")
+    con.add_argument("file", help="system file (ssp/*.json)")
+    con.add_argument("-o", "--output", required=True, metavar="LOOP.fmu", help="the container FMU to write")
     con.set_defaults(func=cmd_export_container)
 
     camp = sub.add_parser("campaign", help="parameter sweeps, designs of experiments, Monte Carlo (on Dask)")
@@ -306,23 +347,26 @@ def parser() -> argparse.ArgumentParser:
     crun.add_argument("file", help="campaign file (ssp/campaigns/*.json)")
     crun.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory")
     where = crun.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, help="LocalCluster worker processes (default: the number of cores)")
+    where.add_argument("--workers", type=_positive_int, help="LocalCluster worker processes (default: the number of cores)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786")
     crun.add_argument("--resume", action="store_true", help="run only the cases missing, changed or failed in DIR")
     crun.set_defaults(func=cmd_campaign_run)
     cval = csub.add_parser("validate", help="check the file, the system and every case's parameters")
-    cval.add_argument("file")
+    cval.add_argument("file", help="campaign file (ssp/campaigns/*.json)")
+    for sp in (crun, cval):
+        sp.add_argument("--max-cases", type=_positive_int, default=DEFAULT_MAX_CASES, metavar="N",
+                        help=f"refuse a design of more than N cases (default {DEFAULT_MAX_CASES:,})")
     cval.set_defaults(func=cmd_campaign_validate)
     cst = csub.add_parser("status", help="counts by status, time used and left, slowest and failed cases")
-    cst.add_argument("dir")
+    cst.add_argument("dir", help="a campaign's results folder (the -o of campaign run)")
     cst.set_defaults(func=cmd_campaign_status)
     crep = csub.add_parser("report", help="DIR/report.md with tables and figures")
-    crep.add_argument("dir")
+    crep.add_argument("dir", help="a campaign's results folder (the -o of campaign run)")
     crep.set_defaults(func=cmd_campaign_report)
     crer = csub.add_parser("rerun", help="one case again as a single run with the full MCAP log")
-    crer.add_argument("dir")
+    crer.add_argument("dir", help="a campaign's results folder (the -o of campaign run)")
     crer.add_argument("case", help="the case's index or hash")
-    crer.add_argument("-o", "--output", required=True, metavar="CASE.mcap")
+    crer.add_argument("-o", "--output", required=True, metavar="CASE.mcap", help="the log of the run to write")
     crer.set_defaults(func=cmd_campaign_rerun)
     return p
 

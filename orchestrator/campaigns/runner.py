@@ -32,10 +32,7 @@ FLUSH_ROWS, FLUSH_SECONDS = 16, 2.0
 RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json", "logs"
 SUPERSEDED = "superseded.parquet"
 STATUSES = ("ok", "fault", "timeout", "crashed")
-# Test-only fault injection (tests/test_campaigns.py): abort the worker process inside a case.
-ABORT_CASE = "ORCHESTRATOR_TEST_ABORT_CASE"            # "<index>": every attempt
-ABORT_CASE_ONCE = "ORCHESTRATOR_TEST_ABORT_CASE_ONCE"  # "<index>:<marker file>": the first attempt
-
+EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling campaigns.run
 
 # --- in the worker ----------------------------------------------------------------------------------
 _systems: dict = {}
@@ -54,24 +51,12 @@ def _system(payload: dict):
     return system
 
 
-def _inject_faults(index: int) -> None:
-    if os.environ.get(ABORT_CASE) == str(index):
-        os.abort()
-    once = os.environ.get(ABORT_CASE_ONCE, "")
-    if once.split(":", 1)[0] == str(index):
-        marker = Path(once.split(":", 1)[1])
-        if not marker.exists():
-            marker.write_text("aborted once\n")
-            os.abort()
-
-
 def run_case(payload: dict) -> dict:
     """One case: simulate, compute the metrics, return its row."""
     from ..api import TIMEOUT, simulate
     from ..errors import InvalidSystem
 
     case = payload["case"]
-    _inject_faults(case["index"])
     wall0 = time.perf_counter()
     row = {"status": "ok", "reason": ""}
     log = None
@@ -123,8 +108,17 @@ def _all_rows(out_dir: Path):
     if (out_dir / RESULTS).is_file():
         files.append(out_dir / RESULTS)
     files += sorted((out_dir / PARTS).glob("*.parquet")) if (out_dir / PARTS).is_dir() else []
-    frames = [pd.read_parquet(f) for f in files]
+    frames = []
+    for f in files:
+        try:
+            frames.append(pd.read_parquet(f))
+        except Exception as err:  # ArrowInvalid, OSError: a truncated or foreign file
+            raise CampaignError(f"{f}: cannot read the rows ({type(err).__name__}: {str(err)[:120]}); move the "
+                                f"file away to run its cases again with --resume") from None
     frames = [f for f in frames if len(f)]
+    if frames and any("case" not in f or "finished" not in f for f in frames):
+        raise CampaignError(f"{out_dir}: a Parquet file there holds no campaign rows (no 'case' column); "
+                            f"give a folder of its own as -o")
     if not frames:
         return pd.DataFrame()
     rows = pd.concat(frames, ignore_index=True)
@@ -132,12 +126,27 @@ def _all_rows(out_dir: Path):
     return rows.sort_values("index").reset_index(drop=True)
 
 
+def read_record(out_dir: Path) -> dict:
+    """DIR/campaign.json, the run's record; CampaignError naming the file if it is not one."""
+    path = Path(out_dir) / CAMPAIGN_JSON
+    try:
+        record = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:
+        raise CampaignError(f"{path}: cannot read the campaign record ({type(err).__name__}: {str(err)[:120]})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("case_keys"), list) or "campaign" not in record:
+        raise CampaignError(f"{path}: not a campaign run's record (no case_keys): a campaign file, or a file of "
+                            f"another tool; give a folder of its own as -o")
+    return record
+
+
 def _current(out_dir: Path, rows):
     """Which rows belong to the campaign's current cases (campaign.json's keys): a case whose file,
     FMUs or parameters changed has a new key, and its earlier row is superseded."""
     try:
-        keys = set(json.loads((out_dir / CAMPAIGN_JSON).read_text())["case_keys"])
-    except (OSError, ValueError, KeyError):
+        keys = set(read_record(out_dir)["case_keys"])
+    except FileNotFoundError:
         return np.ones(len(rows), dtype=bool)
     return rows["case"].isin(keys).to_numpy() if len(rows) else np.ones(0, dtype=bool)
 
@@ -170,8 +179,16 @@ class _Writer:
         self.sequence += 1
         final = self.parts / f"run{self.run:03d}-{self.sequence:06d}.parquet"
         staged = final.with_suffix(".tmp")
-        frame.to_parquet(staged, index=False)
-        os.replace(staged, final)
+        try:
+            frame.to_parquet(staged, index=False)
+            os.replace(staged, final)
+        except OSError as err:  # a full disk, a folder gone: the rows written so far stay
+            try:
+                staged.unlink()
+            except OSError:
+                pass
+            raise CampaignError(f"{self.parts}: cannot write the rows ({err.strerror or err}); the rows written "
+                                f"before are kept: run again with --resume when it can be written") from None
         self.pending = []
 
 
@@ -209,19 +226,139 @@ def _row_base(campaign, case, run: int) -> dict:
 
 def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | None = None,
         resume: bool = False, progress: bool | None = None, announce=print) -> dict:
-    """Run the campaign's missing cases; returns counts by status. Ctrl-C stops cleanly."""
+    """Run the campaign's missing cases; returns counts by status. Ctrl-C stops cleanly; the output
+    folder is checked first and locked while the campaign runs."""
+    import multiprocessing
+    if multiprocessing.current_process().name.startswith("Dask Worker process"):
+        # a worker process importing the caller's script again: its campaign must not start here.
+        # One line, and the process ends; the client then says the workers did not start.
+        sys.stderr.write("campaigns.run called while a Dask worker process imports the script: put the "
+                         "campaign under `if __name__ == \"__main__\":` (docs/campaigns.md)\n")
+        sys.stderr.flush()
+        os._exit(EXIT_WORKER_REIMPORT)
+    out_dir = Path(out_dir)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise CampaignError(f"workers = {workers!r}: valid is a whole number >= 1 (or None: one per core)")
+    try:
+        new_folder = not out_dir.exists()
+    except (OSError, ValueError):
+        new_folder = False  # _check_output says what is wrong with the path
+    _check_output(campaign, out_dir, resume)
+    try:
+        with _OutputLock(out_dir):
+            return _run(campaign, out_dir, workers, scheduler, progress, announce)
+    except CampaignError:
+        if new_folder and not any(p.name not in (LOGS,) for p in out_dir.iterdir()) \
+                and not any((out_dir / LOGS).iterdir()):
+            import shutil
+            shutil.rmtree(out_dir, ignore_errors=True)  # nothing ran: leave no half-made folder
+        raise
+
+
+def _check_output(campaign, out_dir: Path, resume: bool) -> None:
+    """Refuse an output folder that is not, or cannot become, this campaign's own."""
+    shown = str(out_dir) if len(str(out_dir)) <= 200 else str(out_dir)[:197] + "..."
+    record = out_dir / CAMPAIGN_JSON
+    try:
+        if Path(campaign.path).resolve() == record.resolve():
+            raise CampaignError(f"{campaign.path} is the campaign file itself: {shown} keeps each run's record as "
+                                f"{CAMPAIGN_JSON}; give another -o (or rename the campaign file)")
+        if out_dir.is_symlink() and not out_dir.exists():
+            raise CampaignError(f"{shown}: a symbolic link to nothing; give a folder")
+        if out_dir.exists() and not out_dir.is_dir():
+            raise CampaignError(f"{shown} is not a folder; give a folder for the results")
+        if record.is_file():
+            read_record(out_dir)  # a record of ours, or refused
+            if not resume:
+                raise CampaignError(f"{shown} already holds a campaign: add --resume to run its missing cases, "
+                                    f"or give another -o")
+        elif out_dir.is_dir() and ((out_dir / RESULTS).exists() or (out_dir / PARTS).exists()):
+            raise CampaignError(f"{shown} holds {RESULTS} or {PARTS}/ but no {CAMPAIGN_JSON}: not a campaign folder "
+                                f"of ours; give another -o")
+        if (out_dir / LOGS).exists() and not (out_dir / LOGS).is_dir():
+            raise CampaignError(f"{shown}/{LOGS} is a file; the campaign keeps its logs in that folder: give "
+                                f"another -o")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / LOGS).mkdir(exist_ok=True)
+        probe = out_dir / f".write-test.{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except CampaignError:
+        raise
+    except (OSError, ValueError) as err:  # a path under a file, a name too long, /proc, read-only
+        raise CampaignError(f"{shown}: cannot be the results folder ({err.strerror if isinstance(err, OSError) and err.strerror else err})") from None
+
+
+class _OutputLock:
+    """One campaign run per output folder at a time: an flock on DIR/.campaign.lock, removed at the end."""
+
+    def __init__(self, out_dir: Path):
+        self.path = out_dir / ".campaign.lock"
+
+    def __enter__(self):
+        import fcntl
+        self.file = open(self.path, "a+")
+        try:
+            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.file.close()
+            raise CampaignError(f"{self.path.parent}: another campaign run is writing this folder; wait for it "
+                                f"or give another -o") from None
+        return self
+
+    def __exit__(self, *exc):
+        try:
+            self.path.unlink()
+        except OSError:
+            pass
+        self.file.close()
+        return False
+
+
+def _local_cluster(workers, retries: int):
+    """A LocalCluster of one-thread worker processes, and its client."""
+    import logging
+    import signal
+    import threading
     import dask
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster
+    # allowed-failures: how many worker deaths a case may cause. worker-saturation 1.0: a worker
+    # holds only the case it runs, so that a death counts against that case alone (Dask counts it
+    # against every case queued on the dead worker).
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        # The workers inherit SIGINT ignored: a Ctrl-C reaches the whole terminal group, and it is
+        # the client that stops the campaign (and then the cluster), not each worker on its own.
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+        except Exception as err:
+            raise CampaignError(
+                f"the Dask workers did not start ({type(err).__name__}: {err}). Run from a script, a campaign "
+                f"must be under `if __name__ == \"__main__\":`, since each worker process imports the script "
+                f"again (docs/campaigns.md)") from None
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+        return Client(cluster), cluster
+
+
+def _connect(scheduler: str):
+    from distributed import Client
+    try:
+        return Client(scheduler, timeout="10s"), None
+    except Exception as err:  # OSError, TimeoutError, ValueError of an address that is none
+        raise CampaignError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                            f"({type(err).__name__}: {str(err)[:120]}); valid is an address such as "
+                            f"tcp://host:8786 of a running scheduler") from None
+
+
+def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dict:
+    from distributed import as_completed
     from distributed.client import FutureCancelledError
 
-    out_dir = Path(out_dir)
-    if (out_dir / CAMPAIGN_JSON).is_file() and not resume:
-        raise CampaignError(f"{out_dir} already holds a campaign: add --resume to run its missing cases, "
-                            f"or give another -o")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CampaignError(f"{out_dir} is not a directory")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / LOGS).mkdir(exist_ok=True)
     existing = _all_rows(out_dir)
     done = set(existing.loc[existing["status"] == "ok", "case"]) if len(existing) else set()
     keys = {c.key for c in campaign.cases}
@@ -231,6 +368,9 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
                  f"superseded (kept in {SUPERSEDED})")
     run_number = int(existing["run"].max()) + 1 if len(existing) else 1
     todo = [c for c in campaign.cases if c.key not in done]
+    client = cluster = None
+    if todo:  # the workers before anything is written: a cluster that cannot start leaves nothing
+        client, cluster = _connect(scheduler) if scheduler else _local_cluster(workers, campaign.retries)
     record = {**campaign.resolved(), "versions": versions(), "case_keys": [c.key for c in campaign.cases],
               "runs": run_number, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     staged = out_dir / (CAMPAIGN_JSON + ".tmp")
@@ -247,32 +387,9 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
               "metrics": campaign.metrics, "signals": metric_kinds.signals(campaign.metrics),
               "keep_logs": campaign.keep_logs, "log_dir": str((out_dir / LOGS).resolve()),
               "timeout_s": campaign.timeout_s}
-    cluster = None
-    # allowed-failures: how many worker deaths a case may cause. worker-saturation 1.0: a worker
-    # holds only the case it runs, so that a death counts against that case alone (Dask counts it
-    # against every case queued on the dead worker).
-    with dask.config.set({"distributed.scheduler.allowed-failures": campaign.retries,
-                          "distributed.scheduler.worker-saturation": 1.0}):
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            import logging
-            import signal
-            import threading
-            # The workers inherit SIGINT ignored: a Ctrl-C reaches the whole terminal group, and it is
-            # the client that stops the campaign (and then the cluster), not each worker on its own.
-            main = threading.current_thread() is threading.main_thread()
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-            try:
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
-            finally:
-                if main:
-                    signal.signal(signal.SIGINT, previous)
-            client = Client(cluster)
     writer = _Writer(out_dir, run_number)
     bar = None
-    interrupted = False
+    interrupted, write_error = False, None
     try:
         announce(f"{campaign.name}: {len(todo)} of {len(campaign.cases)} cases to run on "
                  f"{len(client.scheduler_info()['workers'])} workers; dashboard {client.dashboard_link}")
@@ -283,6 +400,8 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
             bar = tqdm(total=len(todo), desc=campaign.name, unit="case", file=sys.stderr)
         by_key = {}
         futures = []
+        started = time.monotonic()
+        milestones = {max(1, round(len(todo) * k / 10)) for k in range(1, 11)}
         for case in todo:
             payload = {**common, "case": {"index": case.index, "key": case.key, "factors": case.factors,
                                           "parameters": case.parameters}}
@@ -303,14 +422,25 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
                                    if killed else f"{type(err).__name__}: {err}"))
             row["finished"] = time.time()
             counts[row["status"]] += 1
-            writer.add(row)
+            try:
+                writer.add(row)
+            except CampaignError as err:
+                write_error = err
+                break
+            done_now = sum(counts.values())
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=sum(v for k, v in counts.items() if k != "ok"), refresh=False)
+            elif done_now in milestones:  # off a terminal: a line at every tenth, for a log file or CI
+                announce(f"{campaign.name}: {done_now} of {len(todo)} cases ({done_now - counts['ok']} not ok), "
+                         f"{time.monotonic() - started:.0f} s")
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        writer.flush()
+        try:
+            writer.flush()
+        except CampaignError as err:
+            write_error = write_error or err
         if bar is not None:
             bar.close()
         try:
@@ -319,6 +449,8 @@ def run(campaign, out_dir: Path, workers: int | None = None, scheduler: str | No
                 cluster.close()
         except Exception:
             pass
+    if write_error is not None:
+        raise write_error
     total = fold(out_dir)
     summary = {"ran": sum(counts.values()), "cases": len(campaign.cases), "rows": total,
                "interrupted": interrupted, **counts}
