@@ -73,6 +73,8 @@ def controller_label(meta: dict) -> str:
         label += " + reference model"
     if "planned" in name:
         label += " + planned reference"
+    if name.endswith("_best"):
+        label = "Recommended (SMC-CA + observer + governed planned reference)"
     return label
 
 

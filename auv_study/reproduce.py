@@ -21,7 +21,7 @@ from .paper import BANG_BANG_S3, S2_STEPS, S3_SPEED, S3_TURN_RAD, WINDOWS
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO_FILES = [f"scenario{n}{v}" for n in (1, 2, 3) for v in ("", "_rudder", "_pid")] + \
-                 ["scenario3_paper_gains", "scenario3_refmodel", "scenario3_planned"]
+                 ["scenario3_paper_gains", "scenario3_refmodel", "scenario3_planned", "scenario3_best"]
 
 
 def _run(system_file: str, log: str) -> str:
@@ -144,7 +144,8 @@ def reproduce(out: Path, progress: bool = True) -> Path:
               f"Bang-bang bound (no damping, full authority {VehicleModel().tau_max(0.4):.2f} N·m at 0.4 m/s): "
               f"{BANG_BANG_S3:.1f} s. "
               f"SMC-CA: {s3_fmt(m['scenario3'])}; SMC-CA + reference model: {s3_fmt(rm)}; "
-              f"SMC-CA + planned reference: {s3_fmt(m['scenario3_planned'])}.", ""]
+              f"SMC-CA + planned reference: {s3_fmt(m['scenario3_planned'])}; the recommended controller "
+              f"(observer + governed planned reference): {s3_fmt(m['scenario3_best'])}.", ""]
     from .bound import minimum_settling_time
     bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True, disturbance_time0=WINDOWS["scenario3"][0])
     lines += ["## The physical limit of scenario 3's turn", "",

@@ -51,8 +51,7 @@ REFERENCE_MODELS = {
     "_best": {"use_reference_model": True, "reference_model": "planned", "authority_margin": 0.95,
               "governor_gain": 10.0},
 }
-# What a variant connects beyond CONNECTIONS: the governor reads the measured heading.
-EXTRA_CONNECTIONS = {"_best": [("plant.psi", "reference.psi")]}
+
 
 CONNECTIONS = [
     ("reference.psi_d", "controller.psi_d"),
@@ -66,6 +65,9 @@ CONNECTIONS = [
     ("controller.tau_c", "allocator.tau_c"),
     ("allocator.delta_cmd", "plant.delta_cmd"),
     ("allocator.u_bow_cmd", "plant.u_bow_cmd"),
+    # the measured heading to the reference: read only by the planned reference's governor, and
+    # connected everywhere so that no run warns of an unconnected input
+    ("plant.psi", "reference.psi"),
 ]
 
 
@@ -85,7 +87,7 @@ def system(n: int, variant: str) -> dict:
             {"name": "allocator", "fmu": f"../fmus/{allocator}", "parameters": {}},
             {"name": "plant", "fmu": "../fmus/Plant.fmu", "parameters": {"psi0": 0.0, "U0": 0.4}},
         ],
-        "connections": [{"from": a, "to": b} for a, b in CONNECTIONS + EXTRA_CONNECTIONS.get(variant, [])],
+        "connections": [{"from": a, "to": b} for a, b in CONNECTIONS],
         "experiment": {"start": 0.0, "stop": 80.0, "step": 0.01},
         "algorithm": {"type": "gauss-seidel"},
         "output": {"mcap": f"runs/{name}.mcap"},

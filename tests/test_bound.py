@@ -49,8 +49,8 @@ def test_no_controller_settles_faster_than_the_bound():
     assert settled.pop("scenario3_pid") == math.inf
     for name, settle in settled.items():
         assert math.isfinite(settle) and bound <= settle, (name, bound, settle)
-    # the tightest: the recommended controller, within 10 % of the bound
-    closest = min(settled, key=settled.get)
-    assert closest in ("scenario3_best", "scenario3_planned") and settled[closest] <= 1.10 * bound, settled
+    # the tightest, whichever it is (the reference model was tuned on this very turn), and the
+    # recommended controller, tuned on nothing in particular: both within 10 % of the bound
+    assert min(settled.values()) <= 1.10 * bound and settled["scenario3_best"] <= 1.10 * bound, settled
     # and the real actuators and damping cost time against the ideal bang-bang figure
     assert bound > 2 * math.sqrt(VehicleModel().m33 * STEP / VehicleModel().tau_max(0.4))

@@ -3,6 +3,8 @@
 Each libcosim run is in its own process (orchestrator.export.interop)."""
 from __future__ import annotations
 
+import json
+
 import subprocess
 import sys
 import zipfile
@@ -49,7 +51,8 @@ def test_exported_ssp_is_valid_against_the_ssp_1_0_schema(exported):
     _, ssp, _ = exported
     ssd = read_ssd(str(ssp), validate=True)
     assert {e.name for e in ssd.system.elements} == {"reference", "controller", "allocator", "plant"}
-    assert len(ssd.system.connections) == 11
+    # every connection of the system file, read back by fmpy's SSP reader (an independent parser)
+    assert len(ssd.system.connections) == len(json.loads(SCENARIO3.read_text())["connections"]) == 12
     with zipfile.ZipFile(ssp) as z:
         names = set(z.namelist())
         text = z.read("SystemStructure.ssd").decode()
