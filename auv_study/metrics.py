@@ -74,7 +74,7 @@ def controller_label(meta: dict) -> str:
     if "planned" in name:
         label += " + planned reference"
     if name.endswith("_best"):
-        label = "Recommended (SMC-CA + observer + governed planned reference)"
+        label = "Recommended (observer + governed plan)"  # SMC-CA with both; as docs/robustness.md names it
     return label
 
 

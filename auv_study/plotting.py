@@ -15,7 +15,8 @@ from .metrics import controller_label, speed_change_time
 
 DEG = 180.0 / math.pi
 COLORS = {"SMC-CA": "#1f77b4", "SMC rudder-only": "#2ca02c", "PID-CA": "#d62728",
-          "SMC-CA (paper gains)": "#9467bd", "SMC-CA + reference model": "#ff7f0e"}
+          "SMC-CA (paper gains)": "#9467bd", "SMC-CA + reference model": "#ff7f0e",
+          "SMC-CA + planned reference": "#8c564b", "Recommended (observer + governed plan)": "#17becf"}
 FIGURES = ("heading", "error", "actuators", "sliding")
 
 
