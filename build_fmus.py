@@ -1,6 +1,10 @@
 """Build the heading-loop FMUs from ``components/`` into ``fmus/`` with pythonfmu.
 
-    python build_fmus.py [--dest fmus] [--force] [NAME ...]
+    python build_fmus.py [--dest DIR] [--force] [NAME ...]      (in a checkout)
+    python -m build_fmus [--dest DIR] [--force] [NAME ...]      (installed)
+
+In a checkout the FMUs go into its own ``fmus/``; installed from the wheel, into the user's cache
+(``$XDG_CACHE_HOME/auv-heading-cosim/fmus``, else ``~/.cache/...``), never into site-packages.
 
 Every FMU bundles the whole ``components`` package under a name made from a hash of its sources,
 ``auv_components_<hash>`` (components/pythonfmu_workarounds.py says why, with the other
@@ -26,6 +30,29 @@ from components.pythonfmu_workarounds import (ENTRY_POINT, compile_native_layer,
 
 HERE = Path(__file__).resolve().parent
 STAMP = ".build-stamp.json"
+PROJECT = "auv-heading-cosim"
+
+
+def in_checkout() -> bool:
+    """Whether this module runs from a source checkout (its pyproject.toml beside it), not from
+    an installed wheel (site-packages has none)."""
+    return (HERE / "pyproject.toml").is_file() and (HERE / "components").is_dir()
+
+
+def user_cache() -> Path:
+    """Where an installed copy builds its FMUs: the XDG cache folder of this project."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / PROJECT / "fmus"
+
+
+def default_dest() -> Path:
+    """The FMU folder: the checkout's ``fmus/``, else the user's cache."""
+    return HERE / "fmus" if in_checkout() else user_cache()
+
+
+def command() -> str:
+    """How a user calls this builder where it is."""
+    return "python build_fmus.py" if in_checkout() else "python -m build_fmus"
 
 
 def components_dir() -> Path:
@@ -63,9 +90,10 @@ def outdated(dest: Path, names=FMU_NAMES, src: Path | None = None) -> list[str]:
     return [n for n in names if not (dest / f"{n}.fmu").is_file() or stamp.get(n) != digest]
 
 
-def build(dest: Path = HERE / "fmus", names=FMU_NAMES, force: bool = False,
+def build(dest: Path | None = None, names=FMU_NAMES, force: bool = False,
           src: Path | None = None, quiet: bool = False) -> list[Path]:
-    """Build the named FMUs into ``dest``; return the paths of those (re)built."""
+    """Build the named FMUs into ``dest`` (default: ``default_dest()``); return those (re)built."""
+    dest = Path(dest) if dest is not None else default_dest()
     src = src or components_dir()
     unknown = [n for n in names if n not in FMU_NAMES]
     if unknown:
@@ -124,10 +152,11 @@ def names() -> tuple[str, ...]:
 
 
 def builds_into(folder: Path) -> bool:
-    """Only into this project's tree: a system naming /elsewhere/Plant.fmu gets "FMU not found",
-    not a folder made and an FMU built where nobody asked."""
+    """Only into this project's checkout or its user cache (never site-packages): a system naming
+    /elsewhere/Plant.fmu gets "FMU not found", not a folder made and an FMU built where nobody asked."""
     try:
-        return Path(folder).resolve().is_relative_to(HERE)
+        folder = Path(folder).resolve()
+        return (in_checkout() and folder.is_relative_to(HERE)) or folder == user_cache().resolve()
     except (OSError, ValueError):
         return False
 
@@ -198,7 +227,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --check-runtime: run each FMU in this Python, as a Python host (fmpy, "
                              "OMSimulator's venv) would, and say what happened")
     parser.add_argument("names", nargs="*", default=list(FMU_NAMES), help="FMUs to build (default: all)")
-    parser.add_argument("--dest", type=Path, default=HERE / "fmus", help="output folder (default: fmus/)")
+    parser.add_argument("--dest", type=Path, default=None,
+                        help="output folder (default: the checkout's fmus/; installed: the user's cache, "
+                             "$XDG_CACHE_HOME/auv-heading-cosim/fmus or ~/.cache/auv-heading-cosim/fmus)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = parser.parse_args(argv)
     if args.check_runtime and args.host_python:
@@ -213,9 +244,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{fmu}: " + ("ready for any FMI host that is not Python on this machine (a Python host: "
                                 "--host-python PATH)" if not missing else "this machine lacks " + "; ".join(missing)))
         return 1 if any(problems.values()) else 0
-    built = build(args.dest, tuple(args.names), force=args.force)
+    dest = args.dest or default_dest()
+    built = build(dest, tuple(args.names), force=args.force)
     if not built:
-        print(f"FMUs in {args.dest} are up to date", file=sys.stderr)
+        print(f"FMUs in {dest} are up to date", file=sys.stderr)
     return 0
 
 

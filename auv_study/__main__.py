@@ -78,12 +78,32 @@ def cmd_reproduce(args) -> int:
 
     if refused_folder(args.output):
         return EXIT_INVALID
+    doc = Path(args.doc) if args.doc else None
+    if doc is not None and not doc.is_file():
+        print(f"error: --doc {args.doc}: no such page (it must exist, with its generated blocks)", file=sys.stderr)
+        return EXIT_INVALID
     try:
-        summary = reproduce(Path(args.output), progress=sys.stderr.isatty())
-    except RuntimeError as err:
-        print(f"failed: {err}", file=sys.stderr)
+        summary = reproduce(Path(args.output), progress=sys.stderr.isatty(), doc=doc)
+    except (RuntimeError, KeyError) as err:
+        print(f"failed: {err.args[0] if isinstance(err, KeyError) else err}", file=sys.stderr)
         return EXIT_FAILED
-    print(f"wrote {summary} and the figures beside it")
+    print(f"wrote {summary} and the figures beside it" + (f", and filled {doc}'s generated blocks" if doc else ""))
+    return 0
+
+
+def cmd_examples(args) -> int:
+    from .examples import write
+
+    if refused_folder(args.output):
+        return EXIT_INVALID
+    try:
+        written = write(Path(args.output))
+    except OSError as err:
+        print(f"error: cannot write into {str(args.output)[:200]}: {err}", file=sys.stderr)
+        return EXIT_INVALID
+    systems = [p for p in written if p.parent == Path(args.output)]
+    print(f"wrote {len(systems)} scenario files and {len(written) - len(systems)} campaign files into "
+          f"{args.output}; run one: python -m orchestrator run {Path(args.output) / 'scenario3.json'}")
     return 0
 
 
@@ -177,13 +197,22 @@ def parser() -> argparse.ArgumentParser:
     rob.add_argument("--controllers", nargs="+", metavar="NAME",
                      help="only these (smc-ca smc-rudder pid-ca smc-ca-refmodel smc-ca-planned)")
     rob.add_argument("--report-only", action="store_true", help="write the page from the results already in DIR")
-    rob.add_argument("--doc", default=str(Path(__file__).resolve().parents[1] / "docs" / "robustness.md"),
-                     help="the page to write (its figures go to robustness/ beside it)")
+    rob.add_argument("--doc", default="docs/robustness.md",
+                     help="the page to write (default docs/robustness.md; its figures go to robustness/ beside it)")
     rob.set_defaults(func=cmd_robustness)
+
+    exa = sub.add_parser("examples", help="write the scenario and campaign files into a folder, to run from there")
+    exa.add_argument("-o", "--output", required=True, metavar="DIR",
+                     help="the folder (its campaigns/ beside the scenarios); each file's FMUs are those built "
+                          "by `python -m build_fmus` (the checkout's fmus/ or the user's cache)")
+    exa.set_defaults(func=cmd_examples)
 
     rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")
     rep.add_argument("-o", "--output", default="runs/reproduce", metavar="DIR",
                      help="folder for the logs, figures, summary.md and metrics.json (default runs/reproduce)")
+    rep.add_argument("--doc", metavar="PAGE.md",
+                     help="also fill this page's generated blocks from the summary (docs/results.md: "
+                          "<!-- generated: \"SECTION\" --> ... <!-- end generated -->)")
     rep.set_defaults(func=cmd_reproduce)
     return p
 

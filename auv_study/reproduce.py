@@ -19,7 +19,6 @@ from . import paper
 from .metrics import Metrics, fmt, run_metrics, table
 from .paper import BANG_BANG_S3, S2_STEPS, S3_SPEED, S3_TURN_RAD, WINDOWS
 
-ROOT = Path(__file__).resolve().parents[1]
 SCENARIO_FILES = [f"scenario{n}{v}" for n in (1, 2, 3) for v in ("", "_rudder", "_pid")] + \
                  ["scenario3_paper_gains", "scenario3_refmodel", "scenario3_planned", "scenario3_best"]
 
@@ -32,11 +31,13 @@ def _run(system_file: str, log: str) -> str:
     return system_file
 
 
-def run_all(out: Path, ssp_dir: Path = ROOT / "ssp", progress: bool = True, jobs: int = 2,
+def run_all(out: Path, ssp_dir: Path | None = None, progress: bool = True, jobs: int = 2,
             names=SCENARIO_FILES) -> dict[str, Path]:
     import build_fmus
 
-    build_fmus.build(ROOT / "fmus", quiet=True)  # once, before the runs start in parallel
+    from . import examples
+    ssp_dir = ssp_dir or examples.systems(out)  # ssp/ in a checkout, a copy in out/systems if installed
+    build_fmus.build(quiet=True)  # once, before the runs start in parallel
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     logs = {name: runs_dir / f"{name}.mcap" for name in names}
@@ -109,7 +110,36 @@ def claims(m: dict[str, Metrics], logs: dict[str, Path]) -> list[tuple[str, str,
     return out
 
 
-def reproduce(out: Path, progress: bool = True) -> Path:
+GENERATED = '<!-- generated: "{}" -->'  # a page's block that copies the summary's section of that title
+END = "<!-- end generated -->"
+
+
+def sections(summary: str) -> dict[str, str]:
+    """The summary's sections by their ``## `` titles, each its text without the title."""
+    out = {}
+    for part in summary.split("\n## ")[1:]:
+        title, _, body = part.partition("\n")
+        out[title.strip()] = body.strip("\n")
+    return out
+
+
+def fill(page: str, summary: str, where: str = "the page") -> str:
+    """``page`` with each generated block replaced by the summary's section it names: the page's
+    figures then come from the same run as the summary, never typed by hand."""
+    import re
+    found = sections(summary)
+    pattern = re.compile(r'<!-- generated: "([^"]+)" -->\n.*?' + re.escape(END), re.S)
+
+    def replace(m):
+        if m.group(1) not in found:
+            raise KeyError(f"{where}: the block {m.group(1)!r} names no section of the summary; "
+                           f"its sections: {', '.join(found)}")
+        return f"{GENERATED.format(m.group(1))}\n{found[m.group(1)]}\n{END}"
+    return pattern.sub(replace, page)
+
+
+def reproduce(out: Path, progress: bool = True, doc: Path | None = None) -> Path:
+    """Run everything into ``out``; with ``doc``, fill that page's generated blocks from the summary."""
     out = Path(out)
     logs = run_all(out, progress=progress)
     if not progress:
@@ -161,6 +191,8 @@ def reproduce(out: Path, progress: bool = True) -> Path:
     lines += [""]
     lines += ["## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures] + [""]
     (out / "summary.md").write_text("\n".join(lines))
+    if doc is not None:
+        doc.write_text(fill(doc.read_text(), "\n".join(lines), str(doc)))
     (out / "metrics.json").write_text(json.dumps({n: x.as_dict() for n, x in m.items()}, indent=1, default=str))
     return out / "summary.md"
 

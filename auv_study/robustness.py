@@ -19,8 +19,9 @@ import numpy as np
 
 from components.physics import VehicleModel
 
-ROOT = Path(__file__).resolve().parents[1]
-CAMPAIGNS = ROOT / "ssp" / "campaigns"
+from . import examples
+
+DOC = Path("docs") / "robustness.md"  # relative to the current folder, as every default output
 CONTROLLERS = {  # campaign suffix -> label, in the order of the figures
     "smc-ca": "SMC-CA",
     "smc-rudder": "SMC rudder-only",
@@ -54,8 +55,9 @@ CLAIMS = {"envelope_worst_ratio": 1.25}
 DIVERGED_DEG = 5.0
 
 
-def campaign_file(kind: str, controller: str) -> Path:
-    return CAMPAIGNS / f"{kind}-{controller}.json"
+def campaign_file(kind: str, controller: str, folder: Path | None = None) -> Path:
+    """The campaign file of ``kind`` and ``controller``: the shipped one, or the one in ``folder``."""
+    return (folder or examples.source() / examples.CAMPAIGNS) / f"{kind}-{controller}.json"
 
 
 def run(out: Path, workers: int | None = None, scheduler: str | None = None, kinds=KINDS,
@@ -63,12 +65,13 @@ def run(out: Path, workers: int | None = None, scheduler: str | None = None, kin
     """Run what is missing of every campaign (``--resume`` semantics) and the envelope's bounds."""
     from orchestrator import campaigns
 
+    folder = examples.systems(out) / examples.CAMPAIGNS  # files whose FMUs this install may build
     for kind in kinds:
         for c in controllers:
             if c not in RUNS[kind]:
                 continue
             started = time.monotonic()
-            campaign = campaigns.load(campaign_file(kind, c))
+            campaign = campaigns.load(campaign_file(kind, c, folder))
             campaigns.run(campaign, out / f"{kind}-{c}", workers=workers, scheduler=scheduler, resume=True,
                           progress=progress, announce=announce)
             announce(f"{kind}-{c}: {time.monotonic() - started:.0f} s")
@@ -212,7 +215,7 @@ def _f(x, pattern="{:.2f}") -> str:
     return pattern.format(x)
 
 
-def write(out: Path, doc: Path = ROOT / "docs" / "robustness.md", figures: Path | None = None) -> Path:
+def write(out: Path, doc: Path = DOC, figures: Path | None = None) -> Path:
     """Write the results part of docs/robustness.md (everything after RESULTS_MARK) and its figures."""
     import matplotlib
     matplotlib.use("Agg")

@@ -51,13 +51,16 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
              record: str | Iterable[str] | None = ALL, output: str | Path | None = None,
              observers: Iterable[Observer] = (), manipulators=(), progress: bool = False,
              build: bool = True, handle_signals: bool | None = None,
-             timeout: float | None = None) -> Result:
+             timeout: float | None = None, output_interval: int | None = None) -> Result:
     """Run ``system`` (a path or a loaded ``System``) and return its ``Result``.
 
     parameters  ``{"component.variable": value}`` start values, on top of the file's
     stop_time, step, algorithm   override the experiment ("gauss-seidel" or "jacobi")
     record      "all" (every input, output and local), a list of ``component.variable``, or None
-    output      write the MCAP log there, as ``python -m orchestrator run`` does
+    output      write the log there, as ``python -m orchestrator run`` does: ``.mcap`` (every
+                signal, the run's metadata and messages), ``.csv`` or ``.parquet`` (a time column
+                and one per signal); the system's ``output.signals`` choose what goes in
+    output_interval  keep every k-th step (and the last) in ``output`` and ``record``
     observers, manipulators      more of them (see orchestrator.master)
     progress    a progress bar on stderr
     build       build missing or outdated FMUs that a registered builder knows (unchecked systems)
@@ -71,7 +74,8 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
         system = _load(system)
     _check_arguments(system, parameters, algorithm, record, observers, manipulators)
     system = system.with_parameters(parameters or {}).with_experiment(stop=stop_time, step=step,
-                                                                       algorithm=algorithm)
+                                                                       algorithm=algorithm,
+                                                                       output_interval=output_interval)
     system = check(system, build=build)
     manipulators = list(manipulators)
     _check_against_fmus(system, record, manipulators)
@@ -79,13 +83,17 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     if output is not None:
         from .records.mcap_logger import McapLogger
         from .records.output import OutputRefused
+        from .records.tables import TableWriter, output_format
         path = output_path(system, output)
         try:
-            watchers.append(McapLogger(path, system.flush_interval, system.signals))
+            if output_format(path) == ".mcap":
+                watchers.append(McapLogger(path, system.flush_interval, system.signals, system.output_interval))
+            else:
+                watchers.append(TableWriter(path, system.signals, system.output_interval))
         except OutputRefused as err:  # another run holds the log
             _refuse_output(system, err)
     if record:
-        watchers.append(Recorder(None if record == ALL else list(record)))
+        watchers.append(Recorder(None if record == ALL else list(record), system.output_interval))
     if progress:
         watchers.append(Progress(enabled=None))
     watchers += list(observers)
@@ -169,11 +177,14 @@ def _check_against_fmus(system: System, record, manipulators) -> None:
 
 
 def output_path(system: System, output) -> Path:
-    """``output`` if the log may go there (records/output.py), else ``InvalidSystem`` saying why."""
+    """``output`` if the log may go there (records/output.py; its format by its extension,
+    records/tables.py), else ``InvalidSystem`` saying why."""
     from .records.output import OutputRefused, check_output
+    from .records.tables import FORMATS, output_format
     inputs = [system.path] + [c.fmu for c in system.components]
     try:
-        return check_output(Path(output), inputs)
+        kind, magic = FORMATS[output_format(Path(output))]
+        return check_output(Path(output), inputs, kind, magic)
     except OutputRefused as err:
         _refuse_output(system, err)
 

@@ -39,12 +39,19 @@ def builder_for(fmu: Path):
                  and getattr(b, "builds_into", lambda folder: True)(fmu.parent)), None)
 
 
+def _command(b) -> str:
+    """How a user calls builder ``b`` (its ``command()``, if it says)."""
+    return getattr(b, "command", lambda: f"python -m {getattr(b, '__name__', 'the builder')}")()
+
+
 def build_hint(fmu: Path) -> str:
     """What to do about a missing FMU."""
-    if builder_for(fmu) is not None:
-        return "build it with `python build_fmus.py` (or let `orchestrator run` build it)"
-    if fmu.suffix == ".fmu" and any(fmu.stem in tuple(b.names()) for b in builders()):
-        return (f"{fmu.name} is built by `python build_fmus.py` into its project's fmus/ folder, not into "
+    b = builder_for(fmu)
+    if b is not None:
+        return f"build it with `{_command(b)} --dest {fmu.parent}` (or let `orchestrator run` build it)"
+    known = [b for b in builders() if fmu.suffix == ".fmu" and fmu.stem in tuple(b.names())]
+    if known:
+        return (f"{fmu.name} is built by `{_command(known[0])}` into its project's FMU folder, not into "
                 f"{fmu.parent}; check the path, which is relative to the system file")
     return "check the path, which is relative to the system file"
 

@@ -39,19 +39,28 @@ def _system(args, build: bool):
     """The system file with the command line's changes, checked (``InvalidSystem`` if not valid)."""
     system = load(args.file)
     problems = Problems(system.path)
+    # One FMU alone: its variables go by their own names (VAR=V), as in fmpy
+    own = f"{system.components[0].name}." if system.single_fmu else ""
     parameters = {}
     for text in getattr(args, "set", None) or []:
         try:
-            target, value = parse_assignment(text)
+            target, value = parse_assignment(text, single=bool(own))
         except ValueError as err:
             problems.error("--set", str(err))
             continue
-        parameters[target] = value
+        parameters[own + target] = value
+    signals = getattr(args, "signals", None)
+    if signals:
+        signals = [own + s for s in signals]
+        bad = [s for s in signals if "." not in s]
+        if bad:
+            problems.error("--signals", f"{bad[0]!r}: valid are component.variable or component.*")
     problems.raise_if_any()
     system = system.with_parameters(parameters).with_experiment(
         stop=getattr(args, "stop_time", None), step=getattr(args, "step", None),
         algorithm=getattr(args, "algorithm", None), output=getattr(args, "output", None),
-        max_steps=getattr(args, "max_steps", None))
+        max_steps=getattr(args, "max_steps", None), signals=signals or None,
+        output_interval=getattr(args, "output_interval", None))
     return check(system, build=build)
 
 
@@ -63,7 +72,7 @@ def cmd_validate(args) -> int:
         return EXIT_INVALID
     for line in system.warnings:
         print(f"warning: {line}", file=sys.stderr)
-    if system.mcap is not None and _refused_output(system.mcap, [system.path] + [c.fmu for c in system.components]):
+    if system.mcap is not None and _refused_log(system.mcap, [system.path] + [c.fmu for c in system.components]):
         return EXIT_INVALID  # the file's own output.mcap: where run would fail
     print(f"{args.file}: valid: {len(system.components)} components, {len(system.connections)} connections, "
           f"{system.steps} steps of {system.step:g} s ({system.algorithm})")
@@ -82,9 +91,8 @@ def cmd_run(args) -> int:
     out = system.output_path()
     try:
         from .api import output_path
-        from .records.output import is_mcap
         output_path(system, out)
-        if is_mcap(out) and not args.quiet:
+        if Path(out).is_file() and not args.quiet:
             print(f"replacing the log {out}", file=sys.stderr)
         result = simulate(system, record=None, output=out, progress=not args.quiet, handle_signals=True)
     except InvalidSystem as err:
@@ -92,7 +100,7 @@ def cmd_run(args) -> int:
         return EXIT_INVALID
     summary = (f"{system.name}: {result.steps} steps, {result.simulated:.2f} s simulated in "
                f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time), "
-               f"{result.messages} messages -> {out}")
+               + (f"{result.messages} messages -> {out}" if Path(out).suffix.lower() == ".mcap" else f"-> {out}"))
     warned, last = {}, {}
     for _, component, status, text in result.log:
         if status == 1 and component != "orchestrator":
@@ -135,6 +143,43 @@ def cmd_info(args) -> int:
             print(f"  {name}: " + ", ".join(f"{k}={v}" for k, v in values.items()))
     if data["attachments"]:
         print(f"  attachments: {', '.join(data['attachments'])}")
+    return 0
+
+
+def _refused_log(path, inputs=()) -> bool:
+    """``_refused_output`` for a log, whose format its extension names (records/tables.py)."""
+    from .records.output import OutputRefused
+    from .records.tables import FORMATS, output_format
+    try:
+        kind, magic = FORMATS[output_format(Path(path))]
+    except OutputRefused as err:
+        print(f"error: {err}", file=sys.stderr)
+        return True
+    return _refused_output(path, inputs, kind, magic)
+
+
+def cmd_convert(args) -> int:
+    from .records.tables import read_mcap_table, write_table
+    if _refused_log(args.output, [args.file]):
+        return EXIT_INVALID
+    if Path(args.output).suffix.lower() == ".mcap":
+        print(f"error: {args.output}: convert writes .csv or .parquet (the log is MCAP already)", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        time, signals, units = read_mcap_table(Path(args.file), args.signals)
+    except KeyError as err:
+        print(f"error: --signals: {err.args[0]}", file=sys.stderr)
+        return EXIT_INVALID
+    except Exception as err:
+        print(f"error: {args.file}: cannot read as a finished MCAP log ({type(err).__name__}: {err}); if the "
+              f"run was killed, `python -m orchestrator recover {args.file} -o FIXED.mcap` first", file=sys.stderr)
+        return EXIT_INVALID
+    try:
+        write_table(Path(args.output), time, signals, units)
+    except OSError as err:
+        print(f"failed: cannot write {args.output}: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"{args.output}: {len(time)} rows, time and {len(signals)} signals")
     return 0
 
 
@@ -304,14 +349,21 @@ def parser() -> argparse.ArgumentParser:
                    help="the versions of this package, Python, fmpy, pythonfmu, piqp and numpy")
     sub = p.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="build missing FMUs, validate and run a system file")
-    run.add_argument("file", help="system file (ssp/*.json)")
-    run.add_argument("-o", "--output", help="MCAP log to write (default runs/<name>.mcap)")
+    run = sub.add_parser("run", help="build missing FMUs, validate and run a system file, or one FMU alone")
+    run.add_argument("file", help="system file (ssp/*.json, .ssp, .ssd), or one FMU (X.fmu) to run alone with its "
+                                  "inputs held at their start values or --set ones")
+    run.add_argument("-o", "--output", metavar="OUT.mcap|OUT.csv|OUT.parquet",
+                     help="the log to write, its format by its extension (default runs/<name>.mcap)")
     run.add_argument("--stop-time", type=float, help="override the experiment's stop time (s)")
     run.add_argument("--step", type=float, help="override the communication step (s)")
     run.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="override the master algorithm")
     run.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
-                     help="set a parameter, e.g. --set controller.lambda=2 (repeatable)")
+                     help="set a parameter or an input's start value, e.g. --set controller.lambda=2 "
+                          "(repeatable; for one FMU alone: VAR=VALUE)")
+    run.add_argument("--signals", nargs="+", metavar="COMP.VAR",
+                     help="log only these (COMP.* for all of a component; for one FMU alone: VAR)")
+    run.add_argument("--output-interval", type=_positive_int, metavar="K",
+                     help="log every K-th communication step and the last (default 1: every step)")
     run.add_argument("--no-build", action="store_true", help="do not build missing or outdated FMUs")
     run.add_argument("--max-steps", type=int, help="raise the step budget (default 10,000,000 steps)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no warnings")
@@ -330,6 +382,12 @@ def parser() -> argparse.ArgumentParser:
     rec.add_argument("file", help="the killed run's log (RUN.mcap.<pid>.partial)")
     rec.add_argument("-o", "--output", required=True, metavar="FIXED.mcap", help="the finished log to write")
     rec.set_defaults(func=cmd_recover)
+
+    cnv = sub.add_parser("convert", help="an MCAP log as a CSV or Parquet table (time and one column per signal)")
+    cnv.add_argument("file", help="a finished MCAP log (RUN.mcap)")
+    cnv.add_argument("-o", "--output", required=True, metavar="RUN.csv|RUN.parquet", help="the table to write")
+    cnv.add_argument("--signals", nargs="+", metavar="COMP.VAR", help="only these columns (COMP.* for a component's)")
+    cnv.set_defaults(func=cmd_convert)
 
     ssp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive (runs in libcosim)")
     ssp.add_argument("file", help="system file (ssp/*.json)")

@@ -63,7 +63,8 @@ def _fmucontainer() -> str:
         return str(exe)
     found = shutil.which("fmucontainer")
     if found is None:
-        raise RuntimeError("fmucontainer not found: pip install fmu-manipulation-toolbox")
+        raise RuntimeError("fmucontainer (fmu-manipulation-toolbox) is not installed: "
+                           "pip install \"auv-heading-cosim[container]\" (or pip install fmu-manipulation-toolbox)")
     return found
 
 

@@ -78,11 +78,14 @@ class Recorder(Observer):
     """Keeps signals in memory: every step's values in one preallocated float64 block.
 
     ``select``: None for every Real, Integer and Boolean input, output and local; else an
-    iterable of ``component.variable`` names.
+    iterable of ``component.variable`` names (``component.*``: all of one component's).
+    ``every``: keep every k-th step (k = 0, every, 2 every, ...) and the last one.
     """
 
-    def __init__(self, select=None):
+    def __init__(self, select=None, every: int = 1):
         self.select = None if select is None else list(dict.fromkeys(select))
+        self.every = every
+        self._last = 0
         self.names: list[str] = []
         self.units: dict[str, str | None] = {}
         self.causality: dict[str, str] = {}
@@ -94,13 +97,16 @@ class Recorder(Observer):
         self.parameters: dict[str, object] = {}
 
     def signals(self) -> set[str] | None:
-        return None if self.select is None else set(self.select)
+        if self.select is None or any(n.endswith(".*") for n in self.select):
+            return None
+        return set(self.select)
 
     def started(self, run: Observable) -> None:
         wanted = None if self.select is None else set(self.select)
+        whole = {n[:-2] for n in wanted if n.endswith(".*")} if wanted is not None else set()
         if wanted is not None:
             known = {f"{c}.{v.name}" for c, view in run.components.items() for v in view.variables}
-            missing = [n for n in self.select if n not in known]
+            missing = [n for n in self.select if n not in known and not (n.endswith(".*") and n[:-2] in run.components)]
             if missing:
                 raise KeyError(f"cannot record {', '.join(missing)}: not an input, output or local "
                                f"Real, Integer or Boolean variable of the system")
@@ -110,7 +116,8 @@ class Recorder(Observer):
             for array in view.arrays:
                 vs = view.variables[offset:offset + len(array)]
                 offset += len(array)
-                picked = [i for i, v in enumerate(vs) if wanted is None or f"{name}.{v.name}" in wanted]
+                picked = [i for i, v in enumerate(vs)
+                          if wanted is None or name in whole or f"{name}.{v.name}" in wanted]
                 if not picked:
                     continue
                 for i in picked:
@@ -121,24 +128,28 @@ class Recorder(Observer):
                 index = None if len(picked) == len(vs) else np.asarray(picked)
                 self._copies.append((_numpy_view(array), index, slice(row, row + len(picked))))
                 row += len(picked)
-        if self.select is not None:  # the caller's order
+        if self.select is not None and not whole:  # the caller's order
             order = {n: i for i, n in enumerate(self.names)}
             self._order = [order[n] for n in self.select]
         else:
             self._order = None
-        self._data = np.empty((row, run.steps + 1))
-        self._time = np.empty(run.steps + 1)
+        self._last = run.steps
+        kept = run.steps // self.every + 2  # k = 0, every, ... and the last
+        self._data = np.empty((row, kept))
+        self._time = np.empty(kept)
 
     def initialized(self, run: Observable) -> None:
         self.parameters = {f"{name}.{k}": _typed(v) for name, view in run.components.items()
                            for k, v in view.parameters().items()}
 
     def stepped(self, k: int, t: float) -> None:
-        data = self._data
+        if k % self.every and k != self._last:
+            return
+        data, i = self._data, self._count
         for view, index, rows in self._copies:
-            data[rows, k] = view if index is None else view[index]
-        self._time[k] = t
-        self._count = k + 1
+            data[rows, i] = view if index is None else view[index]
+        self._time[i] = t
+        self._count = i + 1
 
     def finished(self, result) -> None:
         n = self._count

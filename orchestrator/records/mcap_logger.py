@@ -66,8 +66,11 @@ class McapLogger(Observer):
     """The master's side of the log: starts the writer process and feeds it; every method is safe
     to call after a fault, and ``finished`` always is (it returns when the file is finished)."""
 
-    def __init__(self, path: Path, flush_interval: float = 1.0, signals: list[str] | None = None):
+    def __init__(self, path: Path, flush_interval: float = 1.0, signals: list[str] | None = None,
+                 every: int = 1):
         self.path = Path(path)
+        self.every = every  # log every k-th step and the last (System.output_interval)
+        self._last = 0
         self.target = LogTarget(self.path)  # refuses a second run to the same path
         self.flush_interval = flush_interval
         self.signals_ = signals
@@ -138,6 +141,7 @@ class McapLogger(Observer):
                              "selected": selected,
                              "metadata": {"fmu": str(view.fmu_path), "guid": view.model_description.guid}})
             self._arrays += list(view.arrays)
+        self._last = run.steps
         self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
                                "channels": channels})
         self.started_ = True
@@ -168,6 +172,8 @@ class McapLogger(Observer):
         self._send_json(b"M", {"name": name, "data": data})
 
     def stepped(self, k: int, t: float) -> None:
+        if k % self.every and k != self._last:
+            return
         buf = self._buffer
         buf += _STAMP.pack(ns(t))
         for values in self._arrays:

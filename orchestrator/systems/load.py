@@ -91,6 +91,8 @@ def load(path: str | Path) -> System:
     """Read and schema-check a system file; raise ``InvalidSystem`` listing every error found."""
     path = Path(path)
     problems = Problems(path)
+    if path.suffix.lower() == ".fmu":
+        return from_fmu(path)
     if path.suffix.lower() in (".ssp", ".ssd"):
         try:
             exists = path.is_file()
@@ -139,18 +141,50 @@ def from_document(doc: dict, path: Path, text: str = "") -> System:
         start=float(exp.get("start", 0.0)), stop=float(exp["stop"]), step=float(exp["step"]),
         algorithm=algo.get("type", "gauss-seidel"), order=algo.get("order"), events=events,
         mcap=Path(out["mcap"]) if "mcap" in out else None, signals=out.get("signals"),
+        output_interval=out.get("output_interval", 1),
         flush_interval=float(out.get("flush_interval", 1.0)), source_text=text,
     )
+
+
+def from_fmu(path: Path) -> System:
+    """One FMU as a system of one component, as ``fmpy simulate`` runs it: the component is named
+    by its modelIdentifier, its variables keep their own names, its inputs keep their start values
+    (or those set), and the experiment is its DefaultExperiment. Without a stepSize the step is
+    fmpy's default, 10^(round(log10(stop - start)) - 3); without a stopTime it must be given."""
+    from .validate import model_description
+    problems = Problems(path)
+    try:
+        md = model_description(path)
+    except Exception as err:
+        problems.error("$", f"cannot use the FMU: {err}")
+        problems.raise_if_any()
+    if md.coSimulation is None:
+        problems.error("$", f"{path.name} is not a co-simulation FMU (this master steps co-simulation FMUs)")
+        problems.raise_if_any()
+    exp = md.defaultExperiment
+    start = float(exp.startTime) if exp is not None and exp.startTime is not None else 0.0
+    stop = float(exp.stopTime) if exp is not None and exp.stopTime is not None else math.nan
+    step = float(exp.stepSize) if exp is not None and exp.stepSize is not None else math.nan
+    name = md.coSimulation.modelIdentifier
+    return System(path=path, name=md.modelName or name, components=[Component(name, path.resolve(), str(path))],
+                  connections=[], start=start, stop=stop, step=step, single_fmu=True)
+
+
+def single_fmu_step(system: System) -> float:
+    """fmpy's default step for a run without one: a thousandth of the span, rounded to a power of 10."""
+    return 10.0 ** (round(math.log10(system.stop - system.start)) - 3)
 
 
 def _number(value) -> float:
     return float(value) if not isinstance(value, str) else {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}[value]
 
 
-def parse_assignment(text: str) -> tuple[str, Any]:
+def parse_assignment(text: str, single: bool = False) -> tuple[str, Any]:
     """``comp.var=value`` from the command line -> ("comp.var", value); the value is read as JSON
-    if it parses, else kept as text."""
-    if "=" not in text or "." not in text.split("=", 1)[0]:
+    if it parses, else kept as text. ``single``: one FMU alone, ``var=value``."""
+    if single and "=" not in text:
+        raise ValueError(f"--set {text!r}: expected variable=value, e.g. delta_cmd=0.1")
+    if not single and ("=" not in text or "." not in text.split("=", 1)[0]):
         raise ValueError(f"--set {text!r}: expected component.variable=value, e.g. controller.lambda=2")
     target, raw = text.split("=", 1)
     try:

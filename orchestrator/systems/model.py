@@ -73,9 +73,11 @@ class System:
     events: list[Event] = field(default_factory=list)
     mcap: Path | None = None
     signals: list[str] | None = None
+    output_interval: int = 1        # log every k-th step (and the last)
     flush_interval: float = 1.0
     source_text: str = ""
     max_steps: int = 10_000_000     # the step budget (validate.MAX_STEPS); more must be asked for
+    single_fmu: bool = False        # one FMU run alone (load.from_fmu): its variables are set by their own names
     # What the caller changed from the file ({"set": {...}, "stop": ..., ...}), for the log.
     overrides: dict = field(default_factory=dict)
     # The FMUs' model descriptions by component, attached by ``check``; None until then.
@@ -132,11 +134,13 @@ class System:
 
     def with_experiment(self, *, stop: float | None = None, step: float | None = None,
                         algorithm: str | None = None, start: float | None = None,
-                        output: Path | str | None = None, max_steps: int | None = None) -> "System":
-        """A new system with another experiment, master algorithm, log path or step budget."""
+                        output: Path | str | None = None, max_steps: int | None = None,
+                        signals: list[str] | None = None, output_interval: int | None = None) -> "System":
+        """A new system with another experiment, master algorithm, log path, logged signals, log
+        interval (every k-th step) or step budget."""
         changes, noted = {}, {}
         for key, value in (("start", start), ("stop", stop), ("step", step), ("algorithm", algorithm),
-                           ("max_steps", max_steps)):
+                           ("max_steps", max_steps), ("signals", signals), ("output_interval", output_interval)):
             if value is not None:
                 changes[key] = value
                 noted[key] = value

@@ -87,6 +87,9 @@ def check(system: System) -> tuple[System, Problems]:
     """Check ``system`` against its FMUs; return it with the model descriptions attached
     (``descriptions``, ``checked``) and the warnings. Errors raise ``InvalidSystem``."""
     problems = Problems(system.path)
+    if system.single_fmu and math.isnan(system.step) and math.isfinite(system.stop) and system.stop > system.start:
+        from .load import single_fmu_step
+        system = replace(system, step=single_fmu_step(system))
     _check_experiment(system, problems)
     mds = read_descriptions(system, problems)
     names = [c.name for c in system.components]
@@ -140,7 +143,7 @@ def check(system: System) -> tuple[System, Problems]:
             _check_value(problems, f"$.components[{i}].parameters.{pname}", comp.name, table, pname, value)
         unconnected = [v.name for v in table.values()
                        if v.causality == "input" and all(e.end != Endpoint(comp.name, v.name) for e in system.connections)]
-        if unconnected:
+        if unconnected and not system.single_fmu:  # alone, an FMU's inputs are meant to keep them
             problems.warning(comp.name, f"inputs not connected (they keep their start values): {', '.join(unconnected)}")
 
     for ev in system.events:
@@ -185,6 +188,11 @@ LATEST_TIME = 9.0e9          # s: the log stamps times in int64 nanoseconds (2^6
 def _check_experiment(system: System, problems: Problems) -> None:
     for key in ("start", "stop", "step"):
         value = getattr(system, key)
+        if system.single_fmu and isinstance(value, float) and math.isnan(value):
+            option = {"stop": "--stop-time", "step": "--step"}.get(key, key)
+            problems.error(f"$.experiment.{key}", f"the FMU's DefaultExperiment gives no {key} time: give "
+                                                  f"{option} ({key if key == 'step' else 'stop_time'}= in the API)")
+            return
         if not (isinstance(value, (int, float)) and math.isfinite(value)):
             problems.error(f"$.experiment.{key}", f"{value!r}: valid is a finite number")
             return
@@ -222,6 +230,10 @@ def _check_experiment(system: System, problems: Problems) -> None:
     if round(n) > system.max_steps:
         problems.error("$.experiment", f"{round(n):,} steps: more than the step budget of {system.max_steps:,}; "
                                        f"raise it with --max-steps (or max_steps in the API) if you mean it")
+    if isinstance(system.output_interval, bool) or not isinstance(system.output_interval, int) \
+            or system.output_interval < 1:
+        problems.error("$.output.output_interval", f"{system.output_interval!r}: valid is a whole number >= 1 "
+                                                   "(log every k-th step)")
     if not (math.isfinite(system.flush_interval) and system.flush_interval > 0):
         problems.error("$.output.flush_interval", f"{system.flush_interval!r}: valid is a finite number > 0 (s)")
     for ev in system.events:

@@ -1,0 +1,101 @@
+"""Installed from its wheel into a fresh venv and used from an empty folder, as users of FMPy use
+it: the versions, the shipped files, the main run, a CSV equal to the API's values, one FMU alone
+equal to fmpy's ``simulate_fmu``, ``reproduce`` with its claims, and nothing written into
+site-packages. It builds the wheel and installs it with its dependencies (from the package index
+or pip's cache: about a minute), then runs ``reproduce`` (a few minutes)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fmu_harness import ROOT
+
+
+def _run(cmd, cwd, env, timeout=900):
+    r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, f"{' '.join(map(str, cmd))} -> {r.returncode}\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    return r
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    base = tmp_path_factory.mktemp("wheel")
+    wheels = base / "wheels"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    # The wheel, built from the checkout's files as pip builds it (an isolated build environment).
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", wheels, ROOT], base, env)
+    wheel = next(wheels.glob("auv_heading_cosim-*.whl"))
+    folder = base / "venv"
+    venv.EnvBuilder(with_pip=True).create(folder)
+    python = folder / "bin" / "python"
+    _run([python, "-m", "pip", "install", "-q", wheel], base, env, timeout=1800)
+    site = Path(_run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], base, env).stdout.strip())
+    work = base / "work"
+    work.mkdir()
+    env = {**env, "XDG_CACHE_HOME": str(base / "cache"), "PATH": f"{folder / 'bin'}:{env.get('PATH', '')}"}
+    return {"python": python, "work": work, "env": env, "site": site, "cache": base / "cache",
+            "before": _files(site)}
+
+
+def _files(site: Path) -> dict[str, int]:
+    # Python's own bytecode cache (__pycache__/*.pyc) is the interpreter's doing, not ours
+    return {str(p.relative_to(site)): p.stat().st_mtime_ns for p in site.rglob("*")
+            if p.is_file() and "__pycache__" not in p.parts}
+
+
+def test_the_wheel_runs_everything_from_an_empty_folder(installed):
+    py, work, env = installed["python"], installed["work"], installed["env"]
+    for module in ("orchestrator", "auv_study"):
+        line = _run([py, "-m", module, "--version"], work, env).stdout
+        assert line.startswith(f"{module} ") and "fmpy " in line and "piqp " in line and "Python " in line
+    _run([py, "-m", "auv_study", "examples", "-o", "ex"], work, env)
+    assert (work / "ex" / "scenario3.json").is_file() and (work / "ex" / "campaigns" / "speed-step.json").is_file()
+
+    # the main job, from the shipped files; the FMUs are built into the user's cache on first use
+    out = _run([py, "-m", "orchestrator", "run", "ex/scenario3.json"], work, env)
+    assert "-> runs/scenario3.mcap" in out.stdout and (work / "runs" / "scenario3.mcap").is_file()
+    fmus = installed["cache"] / "auv-heading-cosim" / "fmus"
+    assert (fmus / "Plant.fmu").is_file()
+
+    # a system's run to CSV, bit for bit the API's values in the same install
+    _run([py, "-m", "orchestrator", "run", "ex/scenario3.json", "--stop-time", "20", "-o", "s3.csv", "-q"], work, env)
+    dump = _run([py, "-c", "import orchestrator, json; r = orchestrator.simulate('ex/scenario3.json', stop_time=20); "
+                           "print(json.dumps({'time': r.time.tolist(), **{k: v.tolist() for k, v in r.signals.items()}}))"],
+                work, env).stdout
+    api = json.loads(dump)
+    table = pd.read_csv(work / "s3.csv")
+    assert list(table.columns) == list(api)
+    for name, values in api.items():
+        assert np.array_equal(table[name].to_numpy(), np.asarray(values, dtype=float), equal_nan=True), name
+
+    # one FMU alone, against fmpy's simulate_fmu of the same FMU and input
+    _run([py, "-m", "orchestrator", "run", fmus / "Plant.fmu", "--stop-time", "5", "--set", "delta_cmd=0.1",
+          "-o", "p.csv", "-q"], work, env)
+    dump = _run([py, "-c", "from fmpy import simulate_fmu; import json, sys; r = simulate_fmu(sys.argv[1], stop_time=5, "
+                           "step_size=0.01, output_interval=0.01, start_values={'delta_cmd': 0.1}); "
+                           "print(json.dumps({n: r[n].tolist() for n in r.dtype.names}))", fmus / "Plant.fmu"], work, env).stdout
+    theirs, ours = json.loads(dump), pd.read_csv(work / "p.csv")
+    assert len(ours) == len(theirs["time"]) == 501
+    for name, values in theirs.items():
+        column = "time" if name == "time" else f"Plant.{name}"
+        # equal to round-off: fmpy steps by differences of its grid points (tests/test_outputs.py)
+        assert np.allclose(ours[column].to_numpy(), values, rtol=1e-12, atol=1e-13), name
+
+    # the paper's comparison, with its figures, from the shipped files
+    _run([py, "-m", "auv_study", "reproduce"], work, env, timeout=3000)
+    summary = (work / "runs" / "reproduce" / "summary.md").read_text()
+    claims = summary.split("## The paper's claims", 1)[1].split("##", 1)[0]
+    assert claims.count("| yes |") == 8 and claims.count("| **no** |") == 2
+    assert (work / "runs" / "reproduce" / "figures" / "scenario3_heading.png").is_file()
+
+    # nothing of the above wrote into site-packages
+    after = _files(installed["site"])
+    assert after == installed["before"], sorted(set(after.items()) ^ set(installed["before"].items()))[:10]
