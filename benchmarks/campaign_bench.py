@@ -1,14 +1,16 @@
 """Benchmark of campaigns: 200 cases of scenario 3 (80 s each), metrics only, no logs.
 
-    python benchmarks/campaign_bench.py [--cases 200] [--memory-cases 2000]
+    python benchmarks/campaign_bench.py [--cases 200] [--memory-cases 2000] [--only-campaigns]
 
 Three ways of running the same cases, one after the other in this run (compare the ratios):
   (1) the campaign on a LocalCluster with 1 worker
   (2) the campaign on a LocalCluster with 2 workers
   (3) what a user would write without campaigns: a process pool of 2 running
       `python -m orchestrator run --set ...` per case and reading the metrics back from the log
-Then the per-case breakdown (in the worker: the stepping loop against the rest) and the memory
-of the client and the workers over --memory-cases short cases. Prints a table; it is not a test.
+Then the per-case breakdown (in the worker: the stepping loop against the rest), the cost of
+shipping the FMUs to the workers as bytes (the FmuStore plugin's registration, as a share of the
+campaign's wall time), and the memory of the client and the workers over --memory-cases short
+cases (--only-campaigns: (1) and (2) and the shipping, nothing else). Prints a table; it is not a test.
 """
 from __future__ import annotations
 
@@ -56,7 +58,7 @@ def with_campaign(path: Path, workers: int, out: Path) -> dict:
     wall = time.perf_counter() - t
     rows = campaigns.read_rows(out)
     assert summary["ok"] == len(c.cases), summary
-    return {"wall_s": wall, "cases": len(c.cases), "rows": rows}
+    return {"wall_s": wall, "cases": len(c.cases), "rows": rows, "shipping_s": summary["shipping_s"]}
 
 
 def _one_subprocess(job) -> dict:
@@ -123,6 +125,7 @@ def main() -> int:
     p.add_argument("--cases", type=int, default=200)
     p.add_argument("--memory-cases", type=int, default=2000)
     p.add_argument("--json", type=Path)
+    p.add_argument("--only-campaigns", action="store_true", help="(1), (2) and the shipping cost only")
     args = p.parse_args()
     import build_fmus
     build_fmus.build(ROOT / "fmus", quiet=True)
@@ -134,6 +137,13 @@ def main() -> int:
     print(f"  (1) campaign, 1 worker:  {one['wall_s']:.1f} s", flush=True)
     two = with_campaign(path, 2, tmp / "two")
     print(f"  (2) campaign, 2 workers: {two['wall_s']:.1f} s", flush=True)
+    shipping = max(one["shipping_s"] / one["wall_s"], two["shipping_s"] / two["wall_s"])
+    print(f"  shipping the FMUs as bytes: {one['shipping_s'] * 1e3:.0f} ms to 1 worker, {two['shipping_s'] * 1e3:.0f} ms "
+          f"to 2, at most {shipping:.2%} of a campaign's wall time (target <= 5 %: "
+          f"{'met' if shipping <= 0.05 else 'NOT met'})", flush=True)
+    if args.only_campaigns:
+        print(f"| (2)/(1) throughput | {one['wall_s'] / two['wall_s']:.2f} |")
+        return 0
     sub = with_subprocesses(path, 2)
     print(f"  (3) process pool of 2 running the CLI per case: {sub['wall_s']:.1f} s", flush=True)
     same = all(a[m["name"]] == b or abs(a[m["name"]] - b) <= 1e-9 * max(1.0, abs(b)) or (a[m["name"]] != a[m["name"]] and b != b)

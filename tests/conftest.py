@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 
 import build_fmus
-from fmu_harness import FMU_DIR, FmuUnderTest, fmu_path
+from fmu_harness import FMU_DIR, ROOT, FmuUnderTest, fmu_path, run_checked
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -26,3 +26,26 @@ def fmu():
     yield make
     for instance in made:
         instance.close()
+
+
+@pytest.fixture(scope="session")
+def wheel_venv(tmp_path_factory):
+    """A fresh venv with this project installed from its wheel and nothing else of the checkout:
+    the wheel built from the checkout's files as pip builds it (an isolated build environment),
+    installed with its dependencies from the package index or pip's cache (about a minute)."""
+    import os
+    import sys
+    import venv
+    from pathlib import Path
+    base = tmp_path_factory.mktemp("wheel-venv")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    run_checked([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", base / "wheels", ROOT], base, env)
+    wheel = next((base / "wheels").glob("auv_heading_cosim-*.whl"))
+    folder = base / "venv"
+    venv.EnvBuilder(with_pip=True).create(folder)
+    python = folder / "bin" / "python"
+    run_checked([python, "-m", "pip", "install", "-q", wheel], base, env, timeout=1800)
+    site = Path(run_checked([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                            base, env).stdout.strip())
+    env = {**env, "PATH": f"{folder / 'bin'}:{env.get('PATH', '')}"}
+    return {"python": python, "site": site, "env": env, "folder": folder}

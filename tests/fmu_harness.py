@@ -69,3 +69,11 @@ class FmuUnderTest:
             self.slave.close(terminate=True)
         except Exception:  # an instance that refused cannot terminate; it is freed all the same
             pass
+
+
+def run_checked(cmd, cwd, env, timeout=900):
+    """A command that must succeed; its output in the failure message if it does not."""
+    import subprocess
+    r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, f"{' '.join(map(str, cmd))} -> {r.returncode}\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    return r

@@ -6,43 +6,22 @@ or pip's cache: about a minute), then runs ``reproduce`` (a few minutes)."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-import venv
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from fmu_harness import ROOT
-
-
-def _run(cmd, cwd, env, timeout=900):
-    r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
-    assert r.returncode == 0, f"{' '.join(map(str, cmd))} -> {r.returncode}\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
-    return r
+from fmu_harness import run_checked as _run
 
 
 @pytest.fixture(scope="module")
-def installed(tmp_path_factory):
-    base = tmp_path_factory.mktemp("wheel")
-    wheels = base / "wheels"
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    # The wheel, built from the checkout's files as pip builds it (an isolated build environment).
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", wheels, ROOT], base, env)
-    wheel = next(wheels.glob("auv_heading_cosim-*.whl"))
-    folder = base / "venv"
-    venv.EnvBuilder(with_pip=True).create(folder)
-    python = folder / "bin" / "python"
-    _run([python, "-m", "pip", "install", "-q", wheel], base, env, timeout=1800)
-    site = Path(_run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], base, env).stdout.strip())
+def installed(wheel_venv, tmp_path_factory):
+    base = tmp_path_factory.mktemp("wheel-use")
     work = base / "work"
     work.mkdir()
-    env = {**env, "XDG_CACHE_HOME": str(base / "cache"), "PATH": f"{folder / 'bin'}:{env.get('PATH', '')}"}
-    return {"python": python, "work": work, "env": env, "site": site, "cache": base / "cache",
-            "before": _files(site)}
+    env = {**wheel_venv["env"], "XDG_CACHE_HOME": str(base / "cache")}
+    return {**wheel_venv, "work": work, "env": env, "cache": base / "cache", "before": _files(wheel_venv["site"])}
 
 
 def _files(site: Path) -> dict[str, int]:

@@ -6,6 +6,14 @@ finish: every ``FLUSH_ROWS`` rows or ``FLUSH_SECONDS`` seconds a Parquet part go
 rows not yet flushed). At the end the parts are folded into ``DIR/results.parquet``, the last row
 of each case winning. ``--resume`` runs the cases whose content hash has no ``ok`` row yet.
 
+A worker opens no path of the client's, so that any Dask cluster will do (Kubernetes, a cloud
+service, a lab's machines; docs/campaigns.md): the system travels in each case's payload as data,
+each FMU once per worker as bytes (``FmuStore``, a worker plugin: unpacked into the worker's own
+folder under its sha256 and reused by every later case there), and a case's log comes back as
+bytes in its row, for the client to write into ``DIR/logs``. Before any case runs, the client asks
+every worker for its versions of the project, Python, fmpy, numpy and piqp, and refuses a
+mismatch in one line naming the worker and both versions.
+
 In the worker (``run_case``) each case is one ``orchestrator.simulate`` of the system with the
 case's parameters, recording only the signals the metrics read, no log unless asked; the checked
 system is kept per worker process, so a case costs its FMUs' instantiation and its steps.
@@ -36,19 +44,68 @@ EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling camp
 
 # --- in the worker ----------------------------------------------------------------------------------
 _systems: dict = {}
+_local_fmus: dict[str, Path] = {}  # sha256 -> this worker's copy, filled by FmuStore
+FMU_FOLDER = "orchestrator-fmus"
+
+
+def _plugin_base():
+    try:
+        from distributed.diagnostics.plugin import WorkerPlugin
+        return WorkerPlugin
+    except ImportError:  # a worker plugin needs distributed; without it there is no campaign anyway
+        return object
+
+
+class FmuStore(_plugin_base()):
+    """The campaign's FMUs as bytes (``{sha256: (file name, bytes)}``), unpacked by each worker
+    into its own folder, ``<local directory>/orchestrator-fmus/<sha256>/<name>``, once: a worker
+    that has the file already (a later campaign, a restarted process) keeps it."""
+    name = "orchestrator-fmus"
+
+    def __init__(self, fmus: dict[str, tuple[str, bytes]]):
+        self.fmus = fmus
+
+    def setup(self, worker) -> None:
+        base = Path(getattr(worker, "local_directory", None) or os.getcwd()) / FMU_FOLDER
+        for sha, (name, data) in self.fmus.items():
+            target = base / sha / name
+            if not target.is_file():
+                target.parent.mkdir(parents=True, exist_ok=True)
+                staged = target.with_name(f".{name}.{os.getpid()}.tmp")
+                staged.write_bytes(data)
+                os.replace(staged, target)  # a reader never sees half an FMU
+            _local_fmus[sha] = target
 
 
 def _system(payload: dict):
-    """The checked system of this campaign, made once per worker process."""
-    from ..api import check, load
-    key = (payload["system"], tuple(payload["experiment"]))
+    """The checked system of this campaign, made once per worker process from the payload's data,
+    its FMUs this worker's copies (FmuStore)."""
+    from dataclasses import replace
+    from ..api import check
+    key = (payload["system_key"], tuple(payload["experiment"]))
     system = _systems.get(key)
     if system is None:
         start, stop, step, algorithm = payload["experiment"]
-        system = check(load(payload["system"]).with_experiment(stop=stop, step=step, algorithm=algorithm))
+        system = payload["system"]
+        components = []
+        for c in system.components:
+            sha = payload["fmus"][c.name]
+            if sha not in _local_fmus:
+                raise RuntimeError(f"this worker has no copy of {c.fmu_text} (sha256 {sha[:12]}...): the "
+                                   f"FmuStore plugin did not run here")
+            components.append(replace(c, fmu=_local_fmus[sha]))
+        system = check(replace(system, components=components).with_experiment(stop=stop, step=step,
+                                                                                algorithm=algorithm))
         _systems.clear()
         _systems[key] = system
     return system
+
+
+def worker_versions() -> dict:
+    """What a case's results depend on, in this process (compared with the client's at start)."""
+    v = versions()
+    return {"auv-heading-cosim": v["auv-heading-cosim"], "python": ".".join(v["python"].split(".")[:2]),
+            "fmpy": v["fmpy"], "numpy": v["numpy"], "piqp": v["piqp"]}
 
 
 def run_case(payload: dict) -> dict:
@@ -56,12 +113,15 @@ def run_case(payload: dict) -> dict:
     from ..api import TIMEOUT, simulate
     from ..errors import InvalidSystem
 
+    import tempfile
     case = payload["case"]
     wall0 = time.perf_counter()
     row = {"status": "ok", "reason": ""}
     log = None
+    name = f"{case['index']:06d}_{case['key']}.mcap"
+    scratch = tempfile.mkdtemp(prefix="orchestrator-case-") if payload["keep_logs"] != "none" else None
     if payload["keep_logs"] == "all":
-        log = Path(payload["log_dir"]) / f"{case['index']:06d}_{case['key']}.mcap"
+        log = Path(scratch) / name
     try:
         system = _system(payload).with_parameters(case["parameters"])
         result = simulate(system, record=payload["signals"], output=log, build=False,
@@ -70,7 +130,7 @@ def run_case(payload: dict) -> dict:
             row["status"] = "timeout" if result.reason.startswith(TIMEOUT) else "fault"
             row["reason"] = result.reason
             if payload["keep_logs"] == "failed":  # the same run again, with its log (runs are deterministic)
-                log = Path(payload["log_dir"]) / f"{case['index']:06d}_{case['key']}.mcap"
+                log = Path(scratch) / name
                 simulate(system, record=None, output=log, build=False, timeout=payload["timeout_s"],
                          handle_signals=False)
         row.update(metric_kinds.compute(result, payload["metrics"]))
@@ -78,7 +138,13 @@ def run_case(payload: dict) -> dict:
         row["loop_s"] = result.timings.get("loop", math.nan)
     except InvalidSystem as err:
         row.update(status="fault", reason="; ".join(err.problems.errors))
-    row["log"] = str(log) if log is not None and log.exists() else ""
+    # the log goes back as bytes, for the client to write: the worker may share no folder with it
+    row["log"] = name if log is not None and log.exists() else ""
+    if row["log"]:
+        row["log_bytes"] = log.read_bytes()
+    if scratch is not None:
+        import shutil
+        shutil.rmtree(scratch, ignore_errors=True)
     row["wall_s"] = time.perf_counter() - wall0
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
@@ -369,8 +435,17 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
     run_number = int(existing["run"].max()) + 1 if len(existing) else 1
     todo = [c for c in campaign.cases if c.key not in done]
     client = cluster = None
+    shipping_s = 0.0
     if todo:  # the workers before anything is written: a cluster that cannot start leaves nothing
         client, cluster = _connect(scheduler) if scheduler else _local_cluster(workers, campaign.retries)
+        try:
+            _check_workers(client)
+            shipped = time.perf_counter()
+            fmus = _ship_fmus(client, campaign.system)
+            shipping_s = time.perf_counter() - shipped
+        except BaseException:
+            _close(client, cluster)
+            raise
     record = {**campaign.resolved(), "versions": versions(), "case_keys": [c.key for c in campaign.cases],
               "runs": run_number, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     staged = out_dir / (CAMPAIGN_JSON + ".tmp")
@@ -382,11 +457,14 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
         announce(f"{campaign.name}: all {len(campaign.cases)} cases are done; nothing to run")
         return {"ran": 0, "cases": len(campaign.cases), **counts}
 
+    from dataclasses import replace
     system = campaign.system
-    common = {"system": str(system.path), "experiment": [system.start, system.stop, system.step, system.algorithm],
+    # the system as data, without what the client read from its files (the worker reads its copies)
+    portable = replace(system, descriptions=None, checked=False, warnings=())
+    common = {"system": portable, "system_key": system.sha256 + ":" + ",".join(sorted(fmus.values())),
+              "fmus": fmus, "experiment": [system.start, system.stop, system.step, system.algorithm],
               "metrics": campaign.metrics, "signals": metric_kinds.signals(campaign.metrics),
-              "keep_logs": campaign.keep_logs, "log_dir": str((out_dir / LOGS).resolve()),
-              "timeout_s": campaign.timeout_s}
+              "keep_logs": campaign.keep_logs, "timeout_s": campaign.timeout_s}
     writer = _Writer(out_dir, run_number)
     bar = None
     interrupted, write_error = False, None
@@ -412,7 +490,7 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
             case = by_key[future.key]
             row = _row_base(campaign, case, run_number)
             try:
-                row.update(future.result())
+                row.update(_land_log(future.result(), out_dir))
             except FutureCancelledError:
                 continue
             except Exception as err:  # KilledWorker after `retries` deaths, or a bug in run_case
@@ -443,15 +521,67 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
             write_error = write_error or err
         if bar is not None:
             bar.close()
-        try:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-        except Exception:
-            pass
+        _close(client, cluster)
     if write_error is not None:
         raise write_error
     total = fold(out_dir)
     summary = {"ran": sum(counts.values()), "cases": len(campaign.cases), "rows": total,
-               "interrupted": interrupted, **counts}
+               "interrupted": interrupted, "shipping_s": shipping_s, **counts}
     return summary
+
+
+def _close(client, cluster) -> None:
+    try:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    except Exception:
+        pass
+
+
+def _check_workers(client) -> None:
+    """Every worker runs what the client runs (project, Python minor, fmpy, numpy, piqp), or the
+    campaign is refused before any case: an FMU that embeds Python runs in the worker's own
+    interpreter, so another numpy there is another result, or a failure in every case."""
+    mine = worker_versions()
+    try:
+        theirs = client.run(worker_versions)
+    except Exception as err:  # the project missing on a worker: the function cannot be unpickled there
+        raise CampaignError(f"the Dask workers cannot run this project ({type(err).__name__}: {str(err)[:160]}); "
+                            f"install auv-heading-cosim {mine['auv-heading-cosim']} with Python {mine['python']} "
+                            f"on every worker") from None
+    bad = []
+    for address, v in sorted(theirs.items()):
+        differs = [f"{k} {v.get(k)} (the client: {mine[k]})" for k in mine if v.get(k) != mine[k]]
+        if differs:
+            bad.append(f"worker {address} has " + ", ".join(differs))
+    if bad:
+        raise CampaignError("the Dask workers differ from the client, and so would their results: " + "; ".join(bad)
+                            + "; install the client's versions on the workers")
+
+
+def _ship_fmus(client, system) -> dict[str, str]:
+    """Each FMU of the system to every worker once, as bytes (FmuStore); ``{component: sha256}``."""
+    import hashlib
+    by_component, store = {}, {}
+    for c in system.components:
+        data = Path(c.fmu).read_bytes()
+        sha = hashlib.sha256(data).hexdigest()
+        by_component[c.name] = sha
+        store[sha] = (Path(c.fmu).name, data)
+    # one plugin per set of FMUs: a campaign beside it on the same cluster keeps its own
+    key = hashlib.sha256(",".join(sorted(store)).encode()).hexdigest()[:16]
+    client.register_plugin(FmuStore(store), name=f"{FmuStore.name}-{key}")
+    return by_component
+
+
+def _land_log(row: dict, out_dir: Path) -> dict:
+    """A case's log, sent back as bytes, into the client's DIR/logs (its name in the row)."""
+    data = row.pop("log_bytes", None)
+    if data is not None and row.get("log"):
+        path = out_dir / LOGS / row["log"]
+        staged = path.with_name(f".{path.name}.tmp")
+        staged.write_bytes(data)
+        os.replace(staged, path)
+        row["log"] = str(path.resolve())
+    return row
