@@ -151,6 +151,13 @@ def names() -> tuple[str, ...]:
     return FMU_NAMES
 
 
+def portable_parameters(name: str, parameters: dict) -> dict:
+    """``name``'s parameters without Strings, for tools that pass none (the builder interface's
+    optional hook, used by the SSP export): the Reference's tables as its numeric twins."""
+    from components.fmus import portable_reference_parameters
+    return portable_reference_parameters(parameters) if name == "Reference" else dict(parameters)
+
+
 def builds_into(folder: Path) -> bool:
     """Only into this project's checkout or its user cache (never site-packages): a system naming
     /elsewhere/Plant.fmu gets "FMU not found", not a folder made and an FMU built where nobody asked."""

@@ -4,6 +4,8 @@ step. The physics and control laws live in the model modules, not here.
 """
 from __future__ import annotations
 
+import math
+
 from pythonfmu.enums import Fmi2Status
 
 from . import FMU_NAMES
@@ -252,6 +254,47 @@ class RudderAllocator(_AllocatorSlave):
 REFERENCE_MODEL = ("m33", "N_ur", "N_rr", "N_uud", "b0", "alpha", "delta_max", "delta_rate_max", "u_bow_max",
                    "u_bow_rate_max")
 
+# The Reference's profiles as numbers, beside its text tables: some FMI 2.0 tools pass no String
+# parameter to an FMU (OMSimulator, docs/interop.md), so an exported system gives them this way.
+TABLE_POINTS = 16
+# prefix -> (its text table, the unit of its values, what it is, the text's value in that unit)
+TABLES = {"heading": ("heading_table_deg", "rad", "Desired heading", math.pi / 180.0),
+          "speed": ("speed_table", "m/s", "Commanded speed", 1.0)}
+
+
+def table_variables(prefix: str) -> tuple:
+    text, unit, what, _ = TABLES[prefix]
+    return (param(f"{prefix}_points", 0, None, f"{what} profile as numbers: the breakpoints used of "
+                  f"{prefix}_time_k, {prefix}_value_k (1..{TABLE_POINTS}); 0: the text table {text}",
+                  min=0, max=TABLE_POINTS),
+            *(param(f"{prefix}_time_{k}", 0.0, "s", f"{what} profile: time of breakpoint {k}")
+              for k in range(1, TABLE_POINTS + 1)),
+            *(param(f"{prefix}_value_{k}", 0.0, unit, f"{what} profile: value of breakpoint {k}")
+              for k in range(1, TABLE_POINTS + 1)))
+
+
+def portable_reference_parameters(parameters: dict) -> dict:
+    """A Reference's parameters without Strings, for tools that pass none: each text table as its
+    numeric twin, each text choice as its Boolean; what has no twin (a table longer than
+    TABLE_POINTS) is left as it is."""
+    from .reference import Profile
+    out = dict(parameters)
+    for prefix, (text, _, _, scale) in TABLES.items():
+        if isinstance(out.get(text), str):
+            profile = Profile.parse(out[text], text, scale=scale)  # the same doubles the FMU makes of it
+            if len(profile.times) <= TABLE_POINTS:
+                del out[text]
+                out[f"{prefix}_points"] = len(profile.times)
+                for k, (t, v) in enumerate(zip(profile.times, profile.values), 1):
+                    out[f"{prefix}_time_{k}"], out[f"{prefix}_value_{k}"] = t, v
+        choice = out.get(f"{prefix}_interpolation")
+        if choice in ("previous", "linear"):
+            del out[f"{prefix}_interpolation"]
+            out[f"{prefix}_linear"] = choice == "linear"
+    if out.get("reference_model") in REFERENCE_MODELS:
+        out["planned_reference"] = out.pop("reference_model") == "planned"
+    return out
+
 
 class Reference(AuvSlave):
     description = ("Heading and speed reference from profile tables, with an optional third-order "
@@ -262,6 +305,11 @@ class Reference(AuvSlave):
         param("heading_interpolation", _REF.heading_interpolation, None, "'previous' (steps) or 'linear'"),
         param("speed_table", _REF.speed_table, None, "Commanded speed profile, 'time_s speed_m/s; ...'"),
         param("speed_interpolation", _REF.speed_interpolation, None, "'previous' (steps) or 'linear'"),
+        *table_variables("heading"),
+        *table_variables("speed"),
+        param("heading_linear", False, None, "Interpolate the heading linearly (heading_interpolation = 'linear')"),
+        param("speed_linear", False, None, "Interpolate the speed linearly (speed_interpolation = 'linear')"),
+        param("planned_reference", False, None, "The planned reference (reference_model = 'planned')"),
         param("use_reference_model", _REF.use_reference_model, None, "Filter the heading through the reference model"),
         param("wn", _REFMODEL.wn, "rad/s", "Reference model natural frequency", **GT0),
         param("zeta", _REFMODEL.zeta, "1", "Reference model relative damping", **GT0),
@@ -301,13 +349,28 @@ class Reference(AuvSlave):
                                     governor_gain=self.governor_gain, governor_deadband=self.governor_deadband,
                                     governor_rate_min=self.governor_rate_min, governor_T=self.governor_T,
                                     model=nominal_model(self, REFERENCE_MODEL))
+        # the numeric tables hold their values in the FMU's units already (rad, m/s)
         ref = ReferenceGenerator(ReferenceParameters(
             heading_table_deg=self.heading_table_deg, speed_table=self.speed_table,
-            heading_interpolation=self.heading_interpolation, speed_interpolation=self.speed_interpolation,
-            use_reference_model=bool(self.use_reference_model), reference_model=self.reference_model,
+            heading_points=self._points("heading"), speed_points=self._points("speed"),
+            heading_interpolation="linear" if self.heading_linear else self.heading_interpolation,
+            speed_interpolation="linear" if self.speed_linear else self.speed_interpolation,
+            use_reference_model=bool(self.use_reference_model),
+            reference_model="planned" if self.planned_reference else self.reference_model,
             psi0=self.psi0, model=model, planner=planner))
         self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = ref.initial()
         return ref
+
+    def _points(self, prefix: str) -> tuple:
+        """The numeric table ``prefix`` as ((t, value), ...); () when it is not used."""
+        n, text = getattr(self, f"{prefix}_points"), TABLES[prefix][0]
+        if not 0 <= n <= TABLE_POINTS:
+            raise ParameterError(f"{prefix}_points", n, f"0 (the text table {text}) .. {TABLE_POINTS}")
+        if n and getattr(self, text) != getattr(_REF, text):
+            raise ParameterError(f"{prefix}_points", n, f"0 when {text} is set ({getattr(self, text)!r}): "
+                                                        "give the profile one way")
+        return tuple((getattr(self, f"{prefix}_time_{k}"), getattr(self, f"{prefix}_value_{k}"))
+                     for k in range(1, n + 1))
 
     def step(self, t: float, h: float) -> None:
         self.psi_d, self.psi_d_dot, self.psi_d_ddot, self.U_cmd = self.model.step(t, h, self.psi)

@@ -2,7 +2,9 @@
 
 A profile is a text table of breakpoints, ``"t0 v0; t1 v1; ..."`` (times in s, strictly increasing,
 pairs separated by ``;`` or new lines, numbers by spaces or a comma), held as steps (``previous``)
-or interpolated (``linear``), constant beyond both ends.
+or interpolated (``linear``), constant beyond both ends. The same breakpoints can be given as
+numbers (``Profile.from_points``), for tools that pass no String parameter to an FMU
+(docs/interop.md).
 
 The reference model is Fossen's third-order filter (a first-order low-pass in series with a
 mass-spring-damper, all poles at -wn for zeta = 1) with the desired rate and acceleration limited,
@@ -56,6 +58,27 @@ class Profile:
                 raise ParameterError(name, text, f"strictly increasing times (entry {k + 1}: {row!r})")
             times.append(t)
             values.append(v * scale)
+        return cls(tuple(times), tuple(values), interpolation)
+
+    @classmethod
+    def from_points(cls, points, prefix: str, interpolation: str = "previous", scale: float = 1.0,
+                    interpolation_name: str = "interpolation") -> "Profile":
+        """The profile of ``points``, ``((t1, v1), ...)``, as the FMU's numeric table
+        ``<prefix>_time_k``, ``<prefix>_value_k`` gives it; errors name those parameters."""
+        if interpolation not in INTERPOLATIONS:
+            raise ParameterError(interpolation_name, interpolation, f"one of {list(INTERPOLATIONS)}")
+        if not points:
+            raise ParameterError(f"{prefix}_points", 0, "at least 1 breakpoint")
+        times, values = [], []
+        for k, (t, v) in enumerate(points, 1):
+            for name, x in ((f"{prefix}_time_{k}", t), (f"{prefix}_value_{k}", v)):
+                if not math.isfinite(x):
+                    raise ParameterError(name, x, "a finite number")
+            if times and t <= times[-1]:
+                raise ParameterError(f"{prefix}_time_{k}", t, f"a time after {prefix}_time_{k - 1} = {times[-1]!r} s "
+                                                             "(strictly increasing)")
+            times.append(float(t))
+            values.append(float(v) * scale)
         return cls(tuple(times), tuple(values), interpolation)
 
     def __call__(self, t: float) -> tuple[float, float]:
@@ -169,6 +192,9 @@ class PlannedReference:
 class ReferenceParameters:
     heading_table_deg: str = "0 30"
     speed_table: str = "0 0.4; 40 0.8"
+    # the same profiles as numbers, ((t s, value rad or m/s), ...), used instead of the tables when given
+    heading_points: tuple[tuple[float, float], ...] = ()
+    speed_points: tuple[tuple[float, float], ...] = ()
     heading_interpolation: str = "previous"
     speed_interpolation: str = "previous"
     use_reference_model: bool = False
@@ -184,11 +210,19 @@ class ReferenceGenerator:
     def __init__(self, params: ReferenceParameters | None = None):
         self.p = params or ReferenceParameters()
         p = self.p
-        self.heading = Profile.parse(p.heading_table_deg, "heading_table_deg", p.heading_interpolation,
-                                     math.pi / 180.0, "heading_interpolation")
-        self.speed = Profile.parse(p.speed_table, "speed_table", p.speed_interpolation, 1.0,
-                                   "speed_interpolation")
+        deg = math.pi / 180.0
+        # heading_points are in rad (the FMU's unit), the text table in deg
+        self.heading = (Profile.from_points(p.heading_points, "heading", p.heading_interpolation, 1.0,
+                                            "heading_interpolation") if p.heading_points else
+                        Profile.parse(p.heading_table_deg, "heading_table_deg", p.heading_interpolation, deg,
+                                      "heading_interpolation"))
+        self.speed = (Profile.from_points(p.speed_points, "speed", p.speed_interpolation, 1.0, "speed_interpolation")
+                      if p.speed_points else
+                      Profile.parse(p.speed_table, "speed_table", p.speed_interpolation, 1.0, "speed_interpolation"))
         if min(self.speed.values) < 0.0:
+            if p.speed_points:
+                k = min(range(len(self.speed.values)), key=lambda i: self.speed.values[i])
+                raise ParameterError(f"speed_value_{k + 1}", self.speed.values[k], "a speed >= 0 m/s")
             raise ParameterError("speed_table", p.speed_table, "speeds >= 0 m/s")
         if p.reference_model not in REFERENCE_MODELS:
             raise ParameterError("reference_model", p.reference_model, f"one of {list(REFERENCE_MODELS)}")

@@ -8,6 +8,8 @@ object with
     builds_into(folder: Path) -> bool, optional: whether it may build there (default: anywhere)
     outdated(folder: Path, names) -> list of those missing or older than their sources
     build(folder: Path, names, quiet: bool) -> None
+    portable_parameters(name, parameters) -> dict, optional: the same parameters without String
+        values, for tools that pass none to an FMU (the SSP export writes those)
 
 ``run`` asks the builders for every ``.fmu`` of the system whose stem one of them knows.
 """
@@ -54,6 +56,19 @@ def build_hint(fmu: Path) -> str:
         return (f"{fmu.name} is built by `{_command(known[0])}` into its project's FMU folder, not into "
                 f"{fmu.parent}; check the path, which is relative to the system file")
     return "check the path, which is relative to the system file"
+
+
+def portable_parameters(fmu: Path, parameters: dict, variables: set[str]) -> dict:
+    """``parameters`` as the FMU's builder rewrites them for tools that pass no String, if it
+    does and every name it gives is one of the FMU's ``variables``; else unchanged."""
+    for b in builders():
+        if fmu.suffix == ".fmu" and fmu.stem in tuple(b.names()) and hasattr(b, "portable_parameters"):
+            try:
+                out = b.portable_parameters(fmu.stem, parameters)
+            except Exception:  # a value the rewrite cannot read: the FMU's own check will say why
+                return dict(parameters)
+            return out if set(out) <= variables else dict(parameters)
+    return dict(parameters)
 
 
 def ensure_fmus(fmus: list[Path], announce=None) -> None:

@@ -4,10 +4,12 @@ Each libcosim run is in its own process (orchestrator.export.interop)."""
 from __future__ import annotations
 
 import json
+import math
 
 import subprocess
 import sys
 import zipfile
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
@@ -43,6 +45,10 @@ def exported(tmp_path_factory):
     return d, ssp, runs
 
 
+SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+
+
 def plant(path):
     return {k: np.asarray(v) for k, v in read_channels(path, ["/plant"])["/plant"].items()}
 
@@ -58,7 +64,15 @@ def test_exported_ssp_is_valid_against_the_ssp_1_0_schema(exported):
         text = z.read("SystemStructure.ssd").decode()
     assert {"resources/Plant.fmu", "resources/SMC.fmu", "resources/Allocator.fmu", "resources/Reference.fmu"} <= names
     assert 'baseStepSize="0.01"' in text and "osp:FixedStepAlgorithm" in text
-    assert '<ssv:String value="0 30; 30 -60"' in text  # parameters travel inline
+    # parameters travel inline, and as numbers: some tools pass no String to an FMU (OMSimulator)
+    assert "ssv:String" not in text and "ssc:String" not in text
+    root = ET.fromstring(text)
+    bound = {p.get("name"): next(iter(p)).get("value") for p in root.iter(f"{{{SSV}}}Parameter")}
+    assert bound["heading_points"] == "2" and float(bound["heading_time_2"]) == 30.0
+    assert float(bound["heading_value_2"]) == math.radians(-60.0)  # the table's -60 deg, the same double
+    # the step where OMSimulator reads it: the system's first annotation
+    first = root.find(f"{{{SSD}}}System/{{{SSD}}}Annotations")[0]
+    assert first.get("type") == "org.openmodelica" and 'stepSize="0.01"' in ET.tostring(first).decode()
 
 
 def test_libcosim_runs_the_exported_ssp_like_the_jacobi_master(exported):

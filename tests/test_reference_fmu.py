@@ -96,3 +96,21 @@ def test_a_reference_model_starts_on_the_vehicles_heading_not_on_the_table(refer
     assert math.degrees(rows[0]["psi_d"]) == pytest.approx(-5.0, abs=0.1)
     assert math.degrees(rows[-1]["psi_d"]) == pytest.approx(30.0, abs=1e-3)
     assert max(abs(r["psi_d_dot"]) for r in rows) > 0.05  # it manoeuvred from -5 to 30
+
+
+def test_the_numeric_tables_give_the_text_tables_profile_bit_for_bit(reference):
+    """heading_points/heading_time_k/heading_value_k (rad) and their speed twins, the Booleans for
+    the text choices, as the SSP export writes them for tools that pass no String: the same outputs
+    to the last bit as the text tables (scenario 2's steps, linear, planned)."""
+    from components.fmus import portable_reference_parameters
+    for text in ({"heading_table_deg": "0 0; 5 10; 20 20; 35 10; 50 0; 65 -10", "speed_table": "0 0.4; 40 0.8"},
+                 {"heading_table_deg": "0 0; 10 20; 20 20", "heading_interpolation": "linear",
+                  "speed_table": "0 0.2; 10 1.2", "speed_interpolation": "linear"},
+                 {"heading_table_deg": "0 30; 30 -60", "use_reference_model": True, "reference_model": "planned"}):
+        numeric = portable_reference_parameters(text)
+        assert not any(isinstance(v, str) for v in numeric.values()), numeric
+        a = reference(**text).run(80.0, 0.01, OUTS)
+        b = reference(**numeric).run(80.0, 0.01, OUTS)
+        assert a == b
+    # the values are the table's degrees in rad: -60 deg is math.radians(-60)
+    assert portable_reference_parameters({"heading_table_deg": "0 30; 30 -60"})["heading_value_2"] == math.radians(-60)

@@ -33,6 +33,8 @@ def _start_value(component: str, name: str, value):
 
 
 def description(system: System, mds: dict) -> dict:
+    from ..systems.ssp import portable
+    system = portable(system, mds)  # parameters without Strings where the FMUs' builder can say so
     chosen = []
     for c in system.components:
         for v in mds[c.name].modelVariables:

@@ -3,11 +3,15 @@
 
 The archive holds ``SystemStructure.ssd`` and the FMUs under ``resources/``. Parameter values are
 inline ``ssd:ParameterBindings``; every input, output and bound parameter has an
-``ssd:Connector``; the communication step is an ``osp:FixedStepAlgorithm`` annotation of the
-``DefaultExperiment`` (libcosim's convention). The master algorithm and stepping order, which
-SSP 1.0 cannot say, are kept in an annotation of this project's own, ignored by other tools.
-libcosim's reader is literal about prefixes: the elements it reads are written ``ssd:``, ``ssc:``,
-``ssv:``, ``osp:``.
+``ssd:Connector``. The communication step is written twice, once for each tool family that reads
+one: an ``osp:FixedStepAlgorithm`` annotation of the ``DefaultExperiment`` (libcosim's convention)
+and an ``oms:FixedStepMaster`` in the system's ``org.openmodelica`` annotation (OMSimulator's,
+which must be the system's first annotation: OMSimulator reads only the first). Parameters are
+written as the FMUs' builders rewrite them for tools that pass no String (builders.py
+``portable_parameters``: the Reference's tables as numbers). The master algorithm and stepping
+order, which SSP 1.0 cannot say, are kept in an annotation of this project's own, ignored by other
+tools. libcosim's and OMSimulator's readers are literal about prefixes: the elements they read are
+written ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, ``oms:``.
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
     "cosim": "https://github.com/auv-heading-cosim/ssp-annotations",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 MASTER_ANNOTATION = "org.auv-heading-cosim.master"
 for _prefix, _uri in NS.items():
@@ -65,6 +70,7 @@ def ssd_document(system: System, mds: dict, sources: dict[str, str]) -> ET.Eleme
     root = ET.Element(_q("ssd:SystemStructureDescription"), {"name": system.name, "version": "1.0"})
     sys_el = _sub(root, "ssd:System", name=system.name)
     elements = _sub(sys_el, "ssd:Elements")
+    system = portable(system, mds)
     used_units: dict[str, object] = {}
     for comp in system.components:
         md = mds[comp.name]
@@ -89,7 +95,11 @@ def ssd_document(system: System, mds: dict, sources: dict[str, str]) -> ET.Eleme
     for conn in system.connections:
         _sub(connections, "ssd:Connection", startElement=conn.start.component, startConnector=conn.start.variable,
              endElement=conn.end.component, endConnector=conn.end.variable)
-    annotation = _sub(_sub(sys_el, "ssd:Annotations"), "ssc:Annotation", type=MASTER_ANNOTATION)
+    annotations = _sub(sys_el, "ssd:Annotations")
+    oms = _sub(_sub(_sub(annotations, "ssc:Annotation", type="org.openmodelica"), "oms:Annotations"),
+               "oms:SimulationInformation")
+    _sub(oms, "oms:FixedStepMaster", description="oms-ma", stepSize=repr(system.step), relativeTolerance="0.0001")
+    annotation = _sub(annotations, "ssc:Annotation", type=MASTER_ANNOTATION)
     master = {"algorithm": system.algorithm}
     if system.order:
         master["order"] = " ".join(system.order)
@@ -106,6 +116,17 @@ def ssd_document(system: System, mds: dict, sources: dict[str, str]) -> ET.Eleme
     _sub(_sub(osp, "osp:Algorithm"), "osp:FixedStepAlgorithm", baseStepSize=repr(system.step))
     ET.indent(root, space="  ")
     return ET.ElementTree(root)
+
+
+def portable(system: System, mds: dict) -> System:
+    """The system with each component's parameters as its FMU's builder writes them for tools
+    that pass no String (unchanged where no builder says)."""
+    from dataclasses import replace
+    from ..builders import portable_parameters
+    components = [replace(c, parameters=portable_parameters(c.fmu, c.parameters,
+                                                            {v.name for v in mds[c.name].modelVariables}))
+                  for c in system.components]
+    return replace(system, components=components)
 
 
 def export_ssp(system: System, mds: dict, out: Path) -> Path:
