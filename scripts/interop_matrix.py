@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT))
 
 import build_fmus  # noqa: E402
 from orchestrator.cli import main as orchestrator  # noqa: E402
+from orchestrator.export import omsimulator as oms  # noqa: E402
 from orchestrator.export.interop import in_subprocess  # noqa: E402
 from orchestrator.records.logs import read_channels  # noqa: E402
 
@@ -70,6 +71,36 @@ def libcosim_alone(fmu: Path, tmp: Path, stop: float = 1.0, psi_expected=None):
     return f"{report['samples']} steps, matches the Jacobi run to {err:.1e} rad"
 
 
+# an input each FMU alone is driven by, the same in OMSimulator and fmpy
+OMS_INPUTS = {"Plant": {"delta_cmd": 0.1}, "SMC": {"psi_d": 0.5}, "Allocator": {"tau_c": 2.0},
+              "RudderAllocator": {"tau_c": 1.0}, "PID": {"psi_d": 0.5}, "Reference": {}}
+
+
+def omsimulator_api_alone(fmu: Path, tmp: Path):
+    from fmpy import simulate_fmu
+    if oms.python() is None:
+        raise RuntimeError("not installed here (OMSIMULATOR_PYTHON)")
+    inputs = OMS_INPUTS.get(fmu.stem, {})
+    out = tmp / f"oms_{fmu.stem}.csv"
+    oms.run_api(oms.python(), fmu, out, "fmu", stop=10.0, inputs=inputs)
+    _, s = oms.read_result(out)
+    r = simulate_fmu(str(fmu), stop_time=10.0, step_size=0.01, output_interval=0.01, start_values=inputs)
+    err = max(float(np.max(np.abs(s[n] - r[n]) / np.maximum(1.0, np.abs(r[n]))))
+              for n in r.dtype.names[1:] if r[n].dtype.kind == "f")
+    assert err < 1e-10, f"largest relative difference from fmpy {err:.1e}"
+    return f"in its own venv, no numpy; equals fmpy to {err:.0e}"
+
+
+def omsimulator_cli_alone(fmu: Path, tmp: Path):
+    if oms.command_line() is None:
+        raise RuntimeError("not installed here (OMSIMULATOR_HOME)")
+    out = tmp / f"omscli_{fmu.stem}.csv"
+    oms.run_cli(oms.command_line(), fmu, out, stop=10.0, cwd=tmp)
+    t, s = oms.read_result(out)
+    assert all(np.all(np.isfinite(v)) for v in s.values())
+    return f"`env -i`, {len(t)} samples"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("-o", "--output", type=Path, default=ROOT / "docs" / "interop-matrix.md")
@@ -85,12 +116,16 @@ def main(argv=None) -> int:
         psi_jacobi = np.asarray(read_channels(jacobi, ["/plant"])["/plant"]["psi"])
 
         rows = []
+        have_oms = not oms.available()
         for fmu in fmus + [container]:
             label = f"`{fmu.name}`" if fmu != container else "`scenario3` container FMU"
             rows.append([label, check(lambda: fmpy_validate(fmu)), check(lambda: fmutool_check(fmu)),
                          check(lambda: fmpy_simulate(fmu, 80.0 if fmu == container else 1.0)),
                          check(lambda: libcosim_alone(fmu, tmp)) if fmu != container else
-                         check(lambda: libcosim_alone(fmu, tmp, 80.0, psi_jacobi))])
+                         check(lambda: libcosim_alone(fmu, tmp, 80.0, psi_jacobi)),
+                         (check(lambda: omsimulator_api_alone(fmu, tmp)) if fmu != container else "–")
+                         if have_oms else "not installed here",
+                         check(lambda: omsimulator_cli_alone(fmu, tmp)) if have_oms else "not installed here"])
 
         def ssd_valid():
             from fmpy.ssp.ssd import read_ssd
@@ -115,26 +150,52 @@ def main(argv=None) -> int:
             out = tmp / "from_ssp.mcap"
             assert orchestrator(["run", str(ssp), "-o", str(out), "-q"]) == 0
 
+        def omsimulator_cli_system():
+            out = tmp / "oms_cli_scenario3.csv"
+            oms.run_cli(oms.command_line(), ssp, out, stop=80.0, cwd=tmp)
+            t, s = oms.read_result(out)
+            assert len(t) == 8001, f"{len(t)} samples: not the SSP's step of 0.01 s"
+            err = float(np.max(np.abs(s["plant.psi"] - psi_jacobi)))
+            assert np.degrees(err) <= 1e-9, f"max |psi - psi_jacobi| = {np.degrees(err):.1e} deg"
+            return f"`OMSimulator scenario3.ssp --stopTime=80` under `env -i`, exit 0; matches the Jacobi run to {np.degrees(err):.1e} deg"
+
+        def omsimulator_api_system():
+            out, plain = tmp / "oms_api_scenario3.csv", tmp / "oms_api_default.csv"
+            oms.run_api(oms.python(), ssp, plain, "ssp", cwd=tmp)
+            n_plain = len(oms.read_result(plain)[0])
+            oms.run_api(oms.python(), ssp, out, "ssp", step=0.01, cwd=tmp)
+            t, s = oms.read_result(out)
+            err = float(np.max(np.abs(s["plant.psi"] - psi_jacobi)))
+            assert np.degrees(err) <= 1e-9, f"max |psi - psi_jacobi| = {np.degrees(err):.1e} deg"
+            return (f"with `setFixedStepSize(0.01)` after `instantiate()`, every parameter from the SSP: matches the "
+                    f"Jacobi run to {np.degrees(err):.1e} deg; with nothing set it runs at its own 1 ms "
+                    f"({n_plain - 1} steps): this version's Python SSP reader takes no step of a co-simulation system")
+
         system_rows = [
             ["SSP 1.0 XSD (`fmpy.ssp.ssd.read_ssd(validate=True)`)", check(ssd_valid)],
             ["libcosim runs the exported `scenario3.ssp`", check(libcosim_system)],
             ["container FMU in `fmpy.simulate_fmu` against the orchestrator", check(container_matches)],
             ["`orchestrator run` on the exported `.ssp`", check(ssp_round_trip)],
-            ["OMSimulator", "not tried: its PyPI package downloads binaries while installing, which this "
-                            "machine cannot; see docs/interop.md"],
+            ["OMSimulator command line runs the exported `scenario3.ssp`",
+             check(omsimulator_cli_system) if have_oms else "not installed here (docs/interop.md)"],
+            ["OMSimulator Python API runs the exported `scenario3.ssp`",
+             check(omsimulator_api_system) if have_oms else "not installed here (docs/interop.md)"],
         ]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
     versions = ", ".join(f"{p} {version(p)}" for p in ("fmpy", "fmu-manipulation-toolbox", "libcosimpy", "pythonfmu"))
+    if not oms.available():
+        versions += ", OMSimulator v3.0.0-114 (acb56d9d, built from source)"
     lines = [
         "# Interop matrix",
         "",
         f"Generated by `python scripts/interop_matrix.py` on {datetime.date.today()} "
         f"({platform.system()} {platform.machine()}, Python {platform.python_version()}; {versions}).",
         "",
-        "| FMU | fmpy `validate_fmu` | `fmutool -check` | fmpy `simulate_fmu` | libcosim, alone |",
-        "| --- | --- | --- | --- | --- |",
+        "| FMU | fmpy `validate_fmu` | `fmutool -check` | fmpy `simulate_fmu` | libcosim, alone | "
+        "OMSimulator Python API, alone | OMSimulator command line, alone |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
         *["| " + " | ".join(r) + " |" for r in rows],
         "",
         "| exported system | result |",
