@@ -101,7 +101,7 @@ class QPAllocator:
             self.solver.update(P=P, c=c, x_l=lower, x_u=upper)
         status = self.solver.solve()
         result = self.solver.result
-        return result.x, int(status.value), int(result.info.iter)
+        return result.x.tolist(), int(status.value), int(result.info.iter)  # floats, not numpy scalars
 
     def allocate(self, tau_c: float, U: float, h: float) -> Allocation:
         m = self.p.model
@@ -111,7 +111,7 @@ class QPAllocator:
         b = effectiveness_normalised(m, U)
         x, status, iterations = self.solve_qp(*self.qp_matrices(tau_c, b), lower, upper)
         # Interior-point iterates sit a hair inside or outside a bound: put them on it.
-        x0, x1 = clip(float(x[0]), lo0, hi0), clip(float(x[1]), lo1, hi1)
+        x0, x1 = clip(x[0], lo0, hi0), clip(x[1], lo1, hi1)
         self.x_prev = (x0, x1)
         tau_alloc = b[0] * x0 + b[1] * x1
         return Allocation(x0 * m.delta_max, x1 * m.u_bow_max, tau_alloc, tau_c - tau_alloc, status, iterations,

@@ -234,8 +234,7 @@ class AuvSlave(Fmi2Slave):
         raise NotImplementedError
 
     def publish(self, values: dict[str, float]) -> None:
-        for name, value in values.items():
-            setattr(self, name, value)
+        self.__dict__.update(values)  # the variables are plain attributes (pythonfmu's default getter)
 
     # --- FMI ------------------------------------------------------------------------------------
     def refuse(self, message: str) -> bool:
@@ -260,18 +259,21 @@ class AuvSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.model is None:
             return self.refuse("doStep without a successful exitInitializationMode")
-        for name in self._inputs:
-            value = getattr(self, name)
-            if not math.isfinite(value):
-                return self.refuse(f"input '{name}' = {value!r} at t = {current_time:g} s is invalid: "
-                                   f"valid is a finite number; the step was not taken")
+        d = self.__dict__
+        if not math.isfinite(sum([d[n] for n in self._inputs])):  # one test for all; then which one
+            for name in self._inputs:
+                value = d[name]
+                if not math.isfinite(value):
+                    return self.refuse(f"input '{name}' = {value!r} at t = {current_time:g} s is invalid: "
+                                       f"valid is a finite number; the step was not taken")
         if not (step_size > 0.0 and math.isfinite(step_size)):
             return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
-        d = self.__dict__
         before = [d[n] for n in self._real_results]
         self.step(current_time, step_size)
-        if not math.isfinite(sum(d[n] for n in self._real_results)):  # one test for all of them
-            bad = next(n for n in self._real_results if not math.isfinite(d[n]))
+        # one test for all of them (a sum of huge finite values may overflow: then look at each)
+        bad = None if math.isfinite(sum([d[n] for n in self._real_results])) else \
+            next((n for n in self._real_results if not math.isfinite(d[n])), None)
+        if bad is not None:
             value = d[bad]
             for n, v in zip(self._real_results, before):  # the host keeps reading the last good values
                 d[n] = v

@@ -87,19 +87,13 @@ class YawPlant:
         self.x = list(x0.as_tuple())
         self.t = 0.0
         self._commands = (0.0, 0.0, x0.U)
+        self._rates = yaw_rates(self.p)
 
     def derivatives(self, t: float, x: list[float]) -> tuple[float, ...]:
-        psi, r, U, delta, u_bow = x
-        p, v = self.p, self.p.vehicle
+        """(psi, r, U, delta, u_bow)' at t for the commands held this step (yaw_rates)."""
+        v = self.p.vehicle
         delta_cmd, u_bow_cmd, U_cmd = self._commands
-        tau = self.tau_act(x) + disturbance(t, p) - v.d33(U, r) * r
-        return (
-            r,
-            tau / v.m33,
-            (U_cmd - U) / p.T_U,
-            actuator_rate(delta, delta_cmd, v.delta_max, p.T_delta, v.delta_rate_max),
-            actuator_rate(u_bow, u_bow_cmd, v.u_bow_max, p.T_bow, v.u_bow_rate_max),
-        )
+        return self._rates(t, *x, sat(delta_cmd, v.delta_max), sat(u_bow_cmd, v.u_bow_max), U_cmd)
 
     def tau_act(self, x: list[float] | None = None) -> float:
         psi, r, U, delta, u_bow = self.x if x is None else x
@@ -107,29 +101,78 @@ class YawPlant:
         return v.b_rudder(U) * delta + v.b_bow(U) * u_bow
 
     def step(self, t: float, h: float, delta_cmd: float, u_bow_cmd: float, U_cmd: float) -> None:
-        """Advance from t to t + h with the commands held (zero-order hold)."""
+        """Advance from t to t + h with the commands held (zero-order hold): classic RK4 on the
+        internal step, written out on plain floats (rk4_step's operations in its order: the same
+        doubles, at a fraction of the cost of lists; tests/test_plant_fmu.py compares the two)."""
         self._commands = (delta_cmd, u_bow_cmd, U_cmd)
         n = max(1, math.ceil(h / self.p.h_max - 1e-9))
         dt = h / n
-        x = self.x
+        half, sixth = 0.5 * dt, dt / 6.0
+        v, f = self.p.vehicle, self._rates
+        dc, bc = sat(delta_cmd, v.delta_max), sat(u_bow_cmd, v.u_bow_max)  # held over the step
+        x0, x1, x2, x3, x4 = self.x
         for i in range(n):
-            x = rk4_step(self.derivatives, t + i * dt, x, dt)
-        v = self.p.vehicle
+            ti = t + i * dt
+            a0, a1, a2, a3, a4 = f(ti, x0, x1, x2, x3, x4, dc, bc, U_cmd)
+            tm = ti + 0.5 * dt
+            b0, b1, b2, b3, b4 = f(tm, x0 + half * a0, x1 + half * a1, x2 + half * a2, x3 + half * a3,
+                                   x4 + half * a4, dc, bc, U_cmd)
+            c0, c1, c2, c3, c4 = f(tm, x0 + half * b0, x1 + half * b1, x2 + half * b2, x3 + half * b3,
+                                   x4 + half * b4, dc, bc, U_cmd)
+            d0, d1, d2, d3, d4 = f(ti + dt, x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3,
+                                   x4 + dt * c4, dc, bc, U_cmd)
+            x0 = x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+            x1 = x1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+            x2 = x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+            x3 = x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+            x4 = x4 + sixth * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
         # RK4 can overshoot a saturation by round-off; the mechanical stops cannot.
-        x[3] = clip(x[3], -v.delta_max, v.delta_max)
-        x[4] = clip(x[4], -v.u_bow_max, v.u_bow_max)
-        self.x = x
+        self.x = [x0, x1, x2, clip(x3, -v.delta_max, v.delta_max), clip(x4, -v.u_bow_max, v.u_bow_max)]
         self.t = t + h
 
     def outputs(self) -> dict[str, float]:
         psi, r, U, delta, u_bow = self.x
         v = self.p.vehicle
+        b_rudder, b_bow = v.b_rudder(U), v.b_bow(U)
         return {
             "psi": psi, "r": r, "U": U, "delta": delta, "u_bow": u_bow,
-            "tau_act": self.tau_act(), "tau_dist": disturbance(self.t, self.p),
-            "b_rudder": v.b_rudder(U), "b_bow": v.b_bow(U),
+            "tau_act": b_rudder * delta + b_bow * u_bow,  # tau_act(), its effectiveness computed once
+            "tau_dist": disturbance(self.t, self.p),
+            "b_rudder": b_rudder, "b_bow": b_bow,
             "tau_damp": -v.d33(U, r) * r,
         }
+
+
+def yaw_rates(p: PlantParameters):
+    """The state derivative f(t, psi, r, U, delta, u_bow, delta_c, u_bow_c, U_cmd) with the
+    parameters bound (delta_c, u_bow_c: the commands already saturated):
+
+        psi' = r
+        r'   = (tau_act + tau_dist - d33(U, r) r) / m33
+        U'   = (U_cmd - U) / T_U
+        delta', u_bow' = actuator_rate(...)
+
+    with tau_act = b_rudder(U) delta + b_bow(U) u_bow, tau_dist = disturbance(t): the functions of
+    physics.py and above written out, in their operations' order, because the plant evaluates it
+    eight times a step."""
+    v = p.vehicle
+    m33, N_ur, N_rr, N_uud, b0, alpha = v.m33, v.N_ur, v.N_rr, v.N_uud, v.b0, v.alpha
+    drate, brate = v.delta_rate_max, v.u_bow_rate_max
+    T_delta, T_bow, T_U, A_d, T_d, phase_d = p.T_delta, p.T_bow, p.T_U, p.A_d, p.T_d, p.phase_d
+    two_pi, neg_alpha, neg_N_ur = 2.0 * math.pi, -alpha, -N_ur
+    sin, exp = math.sin, math.exp
+
+    def rates(t, psi, r, U, delta, u_bow, delta_c, u_bow_c, U_cmd):
+        tau = ((N_uud * U * U) * delta + (b0 * exp(neg_alpha * U * U)) * u_bow   # tau_act
+               + A_d * sin(two_pi * t / T_d + phase_d)                           # disturbance
+               - (neg_N_ur * U - N_rr * abs(r)) * r)                             # d33(U, r) r
+        rd = (delta_c - delta) / T_delta
+        bd = (u_bow_c - u_bow) / T_bow
+        return (r, tau / m33, (U_cmd - U) / T_U,
+                -drate if rd < -drate else (drate if rd > drate else rd),        # sat(rd, drate)
+                -brate if bd < -brate else (brate if bd > brate else bd))
+
+    return rates
 
 
 def rk4_step(f, t: float, x: list[float], h: float) -> list[float]:

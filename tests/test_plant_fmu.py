@@ -147,3 +147,39 @@ def test_the_plain_model_is_usable_without_fmi_and_the_fmu_adds_nothing(plant):
     for name, value in direct.outputs().items():
         if name in OUTS:
             assert fmu.get(name) == pytest.approx(value, rel=1e-12, abs=1e-15), name
+
+
+def test_the_fast_step_is_textbook_rk4_on_the_physics_functions_to_the_last_bit():
+    """YawPlant.step writes RK4 and the derivative out on plain floats, for speed: it must give
+    the same doubles as rk4_step over the derivative composed from physics.py's named functions."""
+    import random
+    from components.physics import sat
+    from components.plant import PlantParameters, PlantState, YawPlant, actuator_rate, disturbance, rk4_step
+
+    random.seed(3)
+    for trial in range(10):
+        p = PlantParameters(A_d=random.uniform(0, 3), T_d=random.uniform(2, 20), phase_d=random.uniform(0, 6),
+                            T_delta=random.uniform(0.05, 0.5), h_max=random.choice([0.005, 0.002]))
+        v = p.vehicle
+        plant = YawPlant(p, PlantState(psi=random.uniform(-3, 3), r=random.uniform(-0.5, 0.5),
+                                       U=random.uniform(0, 1.6)))
+        x = list(plant.x)
+        for k in range(200):
+            dc, bc, Uc = random.uniform(-1, 1), random.uniform(-2, 2), random.uniform(0, 1.6)
+
+            def textbook(t, s):
+                psi, r, U, delta, u_bow = s
+                tau = v.b_rudder(U) * delta + v.b_bow(U) * u_bow + disturbance(t, p) - v.d33(U, r) * r
+                return (r, tau / v.m33, (Uc - U) / p.T_U,
+                        actuator_rate(delta, dc, v.delta_max, p.T_delta, v.delta_rate_max),
+                        actuator_rate(u_bow, bc, v.u_bow_max, p.T_bow, v.u_bow_rate_max))
+
+            t, h = k * 0.01, 0.01
+            n = math.ceil(h / p.h_max - 1e-9)
+            for i in range(n):
+                x = rk4_step(textbook, t + i * h / n, x, h / n)
+            x[3] = max(-v.delta_max, min(v.delta_max, x[3]))
+            x[4] = max(-v.u_bow_max, min(v.u_bow_max, x[4]))
+            plant.step(t, h, dc, bc, Uc)
+            assert plant.x == x, (trial, k)
+            assert sat(dc, v.delta_max) == max(-v.delta_max, min(v.delta_max, dc))

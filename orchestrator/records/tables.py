@@ -31,6 +31,12 @@ FORMATS = {".mcap": ("an MCAP log", MCAP_MAGIC), ".csv": ("a CSV table of this t
 def output_format(path: Path) -> str:
     """The output's format, by its extension; ``OutputRefused`` naming the valid ones."""
     suffix = Path(path).suffix.lower()
+    try:
+        folder = Path(path).is_dir()
+    except (OSError, ValueError):
+        folder = False  # check_output says what is wrong with such a path
+    if folder:
+        raise OutputRefused(f"{path}: is a directory; give a file name, e.g. {Path(path) / 'run.mcap'}")
     if suffix not in FORMATS:
         raise OutputRefused(f"{path}: unknown output format {suffix or '(no extension)'!r}; valid extensions "
                             f"are {', '.join(FORMATS)} (MCAP keeps the run's metadata and log messages)")
