@@ -44,44 +44,12 @@ EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling camp
 
 # --- in the worker ----------------------------------------------------------------------------------
 _systems: dict = {}
-_local_fmus: dict[str, Path] = {}  # sha256 -> this worker's copy, filled by FmuStore
-FMU_FOLDER = "orchestrator-fmus"
-
-
-def _plugin_base():
-    try:
-        from distributed.diagnostics.plugin import WorkerPlugin
-        return WorkerPlugin
-    except ImportError:  # a worker plugin needs distributed; without it there is no campaign anyway
-        return object
-
-
-class FmuStore(_plugin_base()):
-    """The campaign's FMUs as bytes (``{sha256: (file name, bytes)}``), unpacked by each worker
-    into its own folder, ``<local directory>/orchestrator-fmus/<sha256>/<name>``, once: a worker
-    that has the file already (a later campaign, a restarted process) keeps it."""
-    name = "orchestrator-fmus"
-
-    def __init__(self, fmus: dict[str, tuple[str, bytes]]):
-        self.fmus = fmus
-
-    def setup(self, worker) -> None:
-        base = Path(getattr(worker, "local_directory", None) or os.getcwd()) / FMU_FOLDER
-        for sha, (name, data) in self.fmus.items():
-            target = base / sha / name
-            if not target.is_file():
-                target.parent.mkdir(parents=True, exist_ok=True)
-                staged = target.with_name(f".{name}.{os.getpid()}.tmp")
-                staged.write_bytes(data)
-                os.replace(staged, target)  # a reader never sees half an FMU
-            _local_fmus[sha] = target
-
-
 def _system(payload: dict):
     """The checked system of this campaign, made once per worker process from the payload's data,
     its FMUs this worker's copies (FmuStore)."""
     from dataclasses import replace
     from ..api import check
+    from .shipping import local_fmus
     key = (payload["system_key"], tuple(payload["experiment"]))
     system = _systems.get(key)
     if system is None:
@@ -90,10 +58,10 @@ def _system(payload: dict):
         components = []
         for c in system.components:
             sha = payload["fmus"][c.name]
-            if sha not in _local_fmus:
+            if sha not in local_fmus:
                 raise RuntimeError(f"this worker has no copy of {c.fmu_text} (sha256 {sha[:12]}...): the "
                                    f"FmuStore plugin did not run here")
-            components.append(replace(c, fmu=_local_fmus[sha]))
+            components.append(replace(c, fmu=local_fmus[sha]))
         system = check(replace(system, components=components).with_experiment(stop=stop, step=step,
                                                                                 algorithm=algorithm))
         _systems.clear()
@@ -571,6 +539,7 @@ def _ship_fmus(client, system) -> dict[str, str]:
         store[sha] = (Path(c.fmu).name, data)
     # one plugin per set of FMUs: a campaign beside it on the same cluster keeps its own
     key = hashlib.sha256(",".join(sorted(store)).encode()).hexdigest()[:16]
+    from .shipping import FmuStore  # imports distributed: only when a campaign runs
     client.register_plugin(FmuStore(store), name=f"{FmuStore.name}-{key}")
     return by_component
 
