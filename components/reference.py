@@ -114,8 +114,10 @@ class ReferenceModel:
         self.p = params
         self.x = [psi0, 0.0, 0.0]  # psi_d, psi_d_dot, psi_d_ddot
 
-    def step(self, t: float, h: float, target: float, U_cmd: float) -> tuple[float, float, float]:
-        """Advance from t by h towards ``target`` (the filter's limits do not follow the speed)."""
+    def step(self, t: float, h: float, target: float, U_cmd: float,
+             psi_measured: float | None = None) -> tuple[float, float, float]:
+        """Advance from t by h towards ``target`` (the filter's limits do not follow the speed; the
+        measured heading is not read: the planned reference's interface, one for both)."""
         p = self.p
         n = max(1, math.ceil(h / p.h_max - 1e-9))
         dt = h / n
@@ -250,7 +252,5 @@ class ReferenceGenerator:
             return self.at(t + h)
         target = self.heading(t + h)[0]
         U_cmd = self.speed(t + h)[0]
-        if isinstance(self.filter, PlannedReference):
-            return (*self.filter.step(t, h, target, U_cmd, psi_measured), U_cmd)
-        return (*self.filter.step(t, h, target, U_cmd), U_cmd)
+        return (*self.filter.step(t, h, target, U_cmd, psi_measured), U_cmd)
 

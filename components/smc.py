@@ -111,8 +111,9 @@ class SlidingModeController:
         p, m, L = self.p, self.p.model, self.p.observer_bandwidth
         if self.z is None:
             self.z = -L * m.m33 * r
-        d_hat = sat(self.z + L * m.m33 * r, m.tau_max(U))  # more than the authority cannot be cancelled
-        command = sat(tau_c - d_hat, m.tau_max(U))
+        tau_max = m.tau_max(U)
+        d_hat = sat(self.z + L * m.m33 * r, tau_max)  # more than the authority cannot be cancelled
+        command = sat(tau_c - d_hat, tau_max)
         self.tau_hat += (1.0 - math.exp(-h / p.T_act_hat)) * (command - self.tau_hat)
         target = m.d33(U, r) * r - self.tau_hat - L * m.m33 * r   # z_dot = -L z + L target, exact
         self.z = target + (self.z - target) * math.exp(-L * h)

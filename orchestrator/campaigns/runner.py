@@ -330,22 +330,18 @@ class _OutputLock:
         self.path = out_dir / ".campaign.lock"
 
     def __enter__(self):
-        import fcntl
-        self.file = open(self.path, "a+")
+        from ..records.output import FileLock
         try:
-            fcntl.flock(self.file, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self.file.close()
+            self.lock = FileLock(self.path)
+        except BlockingIOError:
             raise CampaignError(f"{self.path.parent}: another campaign run is writing this folder; wait for it "
                                 f"or give another -o") from None
+        except OSError as err:
+            raise CampaignError(f"{self.path}: cannot lock the results folder ({err.strerror or err})") from None
         return self
 
     def __exit__(self, *exc):
-        try:
-            self.path.unlink()
-        except OSError:
-            pass
-        self.file.close()
+        self.lock.release()
         return False
 
 

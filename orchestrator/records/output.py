@@ -64,6 +64,30 @@ def _starts_with(path: Path, magic: bytes) -> bool:
         return f.read(len(magic)) == magic
 
 
+class FileLock:
+    """An exclusive flock on ``path`` (the file is made), refused at once with BlockingIOError
+    while another process holds it; ``release`` removes the file while still holding it, so that
+    no empty lock file stays behind. Used by the logs here and by a campaign's output folder."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self._file = open(self.path, "a")  # OSError: a folder that cannot be written
+        try:
+            fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._file.close()
+            raise
+
+    def release(self) -> None:
+        if not self._file.closed:
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+            fcntl.flock(self._file, fcntl.LOCK_UN)
+            self._file.close()
+
+
 class LogTarget:
     """The private file a writer writes, the lock that keeps a second run away, the final move."""
 
@@ -72,15 +96,12 @@ class LogTarget:
         self.partial = self.path.with_name(f"{self.path.name}.{os.getpid()}.partial")
         self.lock_path = self.path.with_name(f".{self.path.name}.lock")
         try:
-            self._lock = open(self.lock_path, "a")
-        except OSError as err:  # a folder the log cannot be written in (/proc, read-only, gone)
-            raise OutputRefused(f"{self.path}: cannot write the log there ({err.strerror or err})") from None
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            self._lock = FileLock(self.lock_path)
         except BlockingIOError:
-            self._lock.close()
             raise OutputRefused(f"{self.path}: another run is writing this log now; wait for it or give "
                                 f"another output file") from None
+        except OSError as err:  # a folder the log cannot be written in (/proc, read-only, gone)
+            raise OutputRefused(f"{self.path}: cannot write the log there ({err.strerror or err})") from None
 
     def commit(self) -> None:
         """The finished log into place (atomic), then the lock released."""
@@ -91,10 +112,4 @@ class LogTarget:
 
     def release(self) -> None:
         """The lock file removed while still held (no 0-byte file left beside the log), then released."""
-        if not self._lock.closed:
-            try:
-                os.unlink(self.lock_path)
-            except OSError:
-                pass
-            fcntl.flock(self._lock, fcntl.LOCK_UN)
-            self._lock.close()
+        self._lock.release()
