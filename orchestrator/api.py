@@ -179,12 +179,11 @@ def _check_against_fmus(system: System, record, manipulators) -> None:
 def output_path(system: System, output) -> Path:
     """``output`` if the log may go there (records/output.py; its format by its extension,
     records/tables.py), else ``InvalidSystem`` saying why."""
-    from .records.output import OutputRefused, check_output
-    from .records.tables import FORMATS, output_format
+    from .records.output import OutputRefused
+    from .records.tables import check_log_output
     inputs = [system.path] + [c.fmu for c in system.components]
     try:
-        kind, magic = FORMATS[output_format(Path(output))]
-        return check_output(Path(output), inputs, kind, magic)
+        return check_log_output(Path(output), inputs)
     except OutputRefused as err:
         _refuse_output(system, err)
 

@@ -147,15 +147,15 @@ def cmd_info(args) -> int:
 
 
 def _refused_log(path, inputs=()) -> bool:
-    """``_refused_output`` for a log, whose format its extension names (records/tables.py)."""
+    """Print why ``path`` cannot be a log of the format its extension names, and say so."""
     from .records.output import OutputRefused
-    from .records.tables import FORMATS, output_format
+    from .records.tables import check_log_output
     try:
-        kind, magic = FORMATS[output_format(Path(path))]
+        check_log_output(Path(path), inputs)
+        return False
     except OutputRefused as err:
         print(f"error: {err}", file=sys.stderr)
         return True
-    return _refused_output(path, inputs, kind, magic)
 
 
 def cmd_convert(args) -> int:

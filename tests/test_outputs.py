@@ -26,6 +26,8 @@ def reference_run():
     """Every signal of scenario 3 for 20 s, in memory: what the files must hold."""
     result = orchestrator.simulate(SCENARIO3, stop_time=20)
     assert result.completed
+    # every value finite: the comparisons below are exact, with no NaN that could equal a NaN
+    assert all(np.isfinite(v).all() for v in result.signals.values())
     return result
 
 
@@ -41,7 +43,7 @@ def test_a_system_run_to_csv_holds_the_apis_values_bit_for_bit(tmp_path, referen
     assert list(table.columns) == ["time", *reference_run.signals]
     assert np.array_equal(table["time"].to_numpy(), reference_run.time)
     for name, values in reference_run.signals.items():
-        assert np.array_equal(table[name].to_numpy(), values, equal_nan=True), name
+        assert np.array_equal(table[name].to_numpy(), values), name
 
 
 def test_parquet_holds_the_same_values_and_the_units(tmp_path, reference_run):
@@ -50,7 +52,7 @@ def test_parquet_holds_the_same_values_and_the_units(tmp_path, reference_run):
     assert result.completed and result.output == out
     table = pq.read_table(out)
     for name, values in reference_run.signals.items():
-        assert np.array_equal(table.column(name).to_numpy(), values, equal_nan=True), name
+        assert np.array_equal(table.column(name).to_numpy(), values), name
     assert table.schema.field("plant.psi").metadata[b"unit"] == b"rad"
 
 
@@ -85,7 +87,7 @@ def test_convert_turns_a_log_into_the_same_table(tmp_path, reference_run):
     assert main(["convert", str(log), "-o", str(out)]) == 0
     table = _csv(out)
     for name, values in reference_run.signals.items():
-        assert np.array_equal(table[name].to_numpy(), values, equal_nan=True), name
+        assert np.array_equal(table[name].to_numpy(), values), name
     # the log stamps time in integer nanoseconds
     assert np.allclose(table["time"].to_numpy(), reference_run.time, rtol=0, atol=1e-9)
     picked = tmp_path / "psi.parquet"

@@ -124,6 +124,7 @@ def test_workers_that_cannot_see_the_clients_files_give_the_rows_of_a_local_clus
         a = campaigns.read_rows(client_dir / "local").set_index("case").sort_index()
         b = campaigns.read_rows(client_dir / "remote").set_index("case").sort_index()
         for m in METRICS:
+            assert np.isfinite(a[m].to_numpy()).any(), m  # a metric, not a column of NaN on both sides
             assert np.array_equal(a[m].to_numpy(), b[m].to_numpy(), equal_nan=True), m
         assert set(b["worker"]) != set(a["worker"])  # the remote rows were made by the remote workers
         for log in b["log"]:

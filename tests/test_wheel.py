@@ -53,7 +53,8 @@ def test_the_wheel_runs_everything_from_an_empty_folder(installed):
     table = pd.read_csv(work / "s3.csv")
     assert list(table.columns) == list(api)
     for name, values in api.items():
-        assert np.array_equal(table[name].to_numpy(), np.asarray(values, dtype=float), equal_nan=True), name
+        assert np.all(np.isfinite(values)), name  # compared exactly: no NaN on both sides
+        assert np.array_equal(table[name].to_numpy(), np.asarray(values, dtype=float)), name
 
     # one FMU alone, against fmpy's simulate_fmu of the same FMU and input
     _run([py, "-m", "orchestrator", "run", fmus / "Plant.fmu", "--stop-time", "5", "--set", "delta_cmd=0.1",

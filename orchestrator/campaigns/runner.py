@@ -44,6 +44,8 @@ EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling camp
 
 # --- in the worker ----------------------------------------------------------------------------------
 _systems: dict = {}
+
+
 def _system(payload: dict):
     """The checked system of this campaign, made once per worker process from the payload's data,
     its FMUs this worker's copies (FmuStore)."""
@@ -421,11 +423,15 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
         announce(f"{campaign.name}: all {len(campaign.cases)} cases are done; nothing to run")
         return {"ran": 0, "cases": len(campaign.cases), **counts}
 
+    import hashlib
+    import pickle
     from dataclasses import replace
     system = campaign.system
-    # the system as data, without what the client read from its files (the worker reads its copies)
+    # the system as data, without what the client read from its files (the worker reads its copies);
+    # its key, for the worker's cache, is its whole content (the file, the overrides, the FMUs)
     portable = replace(system, descriptions=None, checked=False, warnings=())
-    common = {"system": portable, "system_key": system.sha256 + ":" + ",".join(sorted(fmus.values())),
+    key = hashlib.sha256(pickle.dumps((portable, sorted(fmus.items())))).hexdigest()
+    common = {"system": portable, "system_key": key,
               "fmus": fmus, "experiment": [system.start, system.stop, system.step, system.algorithm],
               "metrics": campaign.metrics, "signals": metric_kinds.signals(campaign.metrics),
               "keep_logs": campaign.keep_logs, "timeout_s": campaign.timeout_s}

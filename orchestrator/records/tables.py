@@ -43,6 +43,14 @@ def output_format(path: Path) -> str:
     return suffix
 
 
+def check_log_output(path: Path, inputs=()) -> Path:
+    """``path`` if a log of its format may go there (output_format, then output.check_output with
+    that format's kind and first bytes), else ``OutputRefused`` saying why."""
+    from .output import check_output
+    kind, magic = FORMATS[output_format(Path(path))]
+    return check_output(Path(path), inputs, kind, magic)
+
+
 def write_table(path: Path, time: np.ndarray, signals: dict[str, np.ndarray],
                 units: dict[str, str | None] | None = None, target: LogTarget | None = None) -> Path:
     """``time`` and ``signals`` as CSV or Parquet (by ``path``'s extension), moved into place when whole."""
