@@ -282,6 +282,22 @@ class AuvSlave(Fmi2Slave):
         return True
 
     # --- values ---------------------------------------------------------------------------
+    def fmi_value_layout(self) -> tuple[tuple, bytes, tuple]:
+        """For the native layer's value store (components/native/fmi2_python.c): per value
+        reference its attribute and kind (b"R", b"I", b"B"; b"-" for a String, which stays a
+        call), and the value references a step may change (outputs and locals). With it the
+        host's fmi2Get*/fmi2Set* are C alone; the attributes stay the model's values."""
+        names, kinds = [], bytearray()
+        for vr in range(len(self.vars)):
+            v = self.vars[vr]
+            kind = b"R" if isinstance(v, Real) else b"I" if isinstance(v, Integer) else \
+                b"B" if isinstance(v, Boolean) else b"-"
+            names.append(v.local_name)
+            kinds += kind
+        changed = tuple(vr for vr, v in self.vars.items() if kinds[vr:vr + 1] != b"-"
+                        and v.causality in (Fmi2Causality.output, Fmi2Causality.local))
+        return tuple(names), bytes(kinds), changed
+
     # pythonfmu calls a getter closure per variable; a master reads every variable each step, so
     # these read and write the attributes directly. A reference of another type falls back to
     # pythonfmu, which raises the TypeError it always did.

@@ -53,16 +53,18 @@ def test_an_fmu_failing_at_5_s_leaves_a_readable_log_up_to_5_s(tmp_path, capsys)
 
 
 def test_an_exception_in_the_master_leaves_a_readable_log(tmp_path, capsys, monkeypatch):
-    from orchestrator.master import algorithm
+    from orchestrator.master import algorithm, stepper
 
-    original = algorithm.GaussSeidel.step
+    def failing_in(cls):
+        original = cls.step
 
-    def failing(self, t, h):
-        if t >= 2.0 - 1e-9:
-            raise RuntimeError("injected failure")
-        original(self, t, h)
-
-    monkeypatch.setattr(algorithm.GaussSeidel, "step", failing)
+        def failing(self, t, h):
+            if t >= 2.0 - 1e-9:
+                raise RuntimeError("injected failure")
+            original(self, t, h)
+        monkeypatch.setattr(cls, "step", failing)
+    failing_in(algorithm.GaussSeidel)  # the Python loop
+    failing_in(stepper.NativeSteps)    # the C loop, where it is built
     out = tmp_path / "exc.mcap"
     code = main(["run", str(SCENARIO3), "-o", str(out), "-q"])
     assert code == 1

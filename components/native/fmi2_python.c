@@ -53,6 +53,19 @@ typedef struct {
     Refs refs[REF_KINDS];
     fmi2CallbackFunctions cb;
     char *name;
+    /* The value store: each Real, Integer and Boolean variable's value by value reference, so that
+     * fmi2Get* and fmi2Set* are C alone (no Python call, no GIL). The slave's attributes stay the
+     * model's values: what the host set is handed to them before any call into the slave (pull),
+     * and the store is refreshed from them after it (push; after a step, only what a step
+     * changes). nvr == 0: the slave has no fmi_value_layout, every get and set calls it. */
+    Py_ssize_t nvr;
+    double *reals;
+    int *ints;                         /* Integers and Booleans (fmi2Boolean is an int) */
+    char *kinds;                       /* 'R', 'I', 'B', or '-' (a String: through the slave) */
+    PyObject **names;                  /* the attribute of each value reference */
+    Py_ssize_t *after_step, n_after_step;
+    Py_ssize_t *dirty, n_dirty;        /* set by the host since the slave last saw them */
+    char *is_dirty;
 } Instance;
 
 /* Method and attribute names, made once (interned: the lookups compare pointers). */
@@ -308,6 +321,185 @@ static fmi2Status with_refusal(Instance *inst, fmi2Status s)
     return code >= fmi2Error && s < fmi2Error ? fmi2Error : s;
 }
 
+/* --- the value store ------------------------------------------------------------------------ */
+
+static void drop_store(Instance *inst)
+{
+    for (Py_ssize_t i = 0; inst->names && i < inst->nvr; i++)
+        Py_XDECREF(inst->names[i]);
+    free(inst->names);
+    free(inst->reals);
+    free(inst->ints);
+    free(inst->kinds);
+    free(inst->after_step);
+    free(inst->dirty);
+    free(inst->is_dirty);
+    inst->names = NULL;
+    inst->reals = NULL;
+    inst->ints = NULL;
+    inst->kinds = inst->is_dirty = NULL;
+    inst->after_step = inst->dirty = NULL;
+    inst->nvr = inst->n_after_step = inst->n_dirty = 0;
+}
+
+/* One attribute into the store; -1 with a Python exception. */
+static int push_one(Instance *inst, Py_ssize_t vr)
+{
+    PyObject *v = PyObject_GetAttr(inst->slave, inst->names[vr]);
+    if (!v)
+        return -1;
+    int failed = 0;
+    if (inst->kinds[vr] == 'R') {
+        double d = PyFloat_AsDouble(v);
+        failed = d == -1.0 && PyErr_Occurred();
+        inst->reals[vr] = d;
+    } else if (inst->kinds[vr] == 'I') {
+        PyObject *i = PyNumber_Long(v); /* int(value), as pythonfmu's get_integer does */
+        long l = i ? PyLong_AsLong(i) : -1;
+        failed = !i || (l == -1 && PyErr_Occurred());
+        Py_XDECREF(i);
+        inst->ints[vr] = (int)l;
+    } else {
+        int b = PyObject_IsTrue(v);
+        failed = b < 0;
+        inst->ints[vr] = b == 1;
+    }
+    Py_DECREF(v);
+    return failed ? -1 : 0;
+}
+
+/* The slave's values into the store: all of them, or what a step changes. */
+static fmi2Status push(Instance *inst, int after_step)
+{
+    if (!inst->nvr)
+        return fmi2OK;
+    Py_ssize_t n = after_step ? inst->n_after_step : inst->nvr;
+    for (Py_ssize_t k = 0; k < n; k++) {
+        Py_ssize_t vr = after_step ? inst->after_step[k] : k;
+        if (inst->kinds[vr] != '-' && push_one(inst, vr) < 0) {
+            char what[320];
+            snprintf(what, sizeof what, "reading the value of '%s'", PyUnicode_AsUTF8(inst->names[vr]));
+            log_exception(inst, what);
+            return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
+/* What the host set since the slave's last call, into the slave's attributes. */
+static fmi2Status pull(Instance *inst)
+{
+    for (Py_ssize_t k = 0; k < inst->n_dirty; k++) {
+        Py_ssize_t vr = inst->dirty[k];
+        inst->is_dirty[vr] = 0;
+        char kind = inst->kinds[vr];
+        PyObject *v = kind == 'R' ? PyFloat_FromDouble(inst->reals[vr])
+                    : kind == 'I' ? PyLong_FromLong(inst->ints[vr]) : PyBool_FromLong(inst->ints[vr]);
+        int failed = !v || PyObject_SetAttr(inst->slave, inst->names[vr], v) < 0;
+        Py_XDECREF(v);
+        if (failed) {
+            for (Py_ssize_t j = k + 1; j < inst->n_dirty; j++)
+                inst->is_dirty[inst->dirty[j]] = 0;
+            inst->n_dirty = 0;
+            char what[320];
+            snprintf(what, sizeof what, "setting '%s'", PyUnicode_AsUTF8(inst->names[vr]));
+            log_exception(inst, what);
+            return fmi2Error;
+        }
+    }
+    inst->n_dirty = 0;
+    return fmi2OK;
+}
+
+/* The store of a new slave from its fmi_value_layout() -> (names, kinds, changed by a step): the
+ * attribute name (or None) and the kind (b'R', b'I', b'B', b'-') of each value reference 0..n-1,
+ * and the value references a step may change. A slave without it keeps the calls. 0, or -1 logged. */
+static int bind_store(Instance *inst)
+{
+    drop_store(inst);
+    if (!PyObject_HasAttrString(inst->slave, "fmi_value_layout"))
+        return 0;
+    PyObject *layout = PyObject_CallMethod(inst->slave, "fmi_value_layout", NULL);
+    PyObject *names = NULL, *kinds = NULL, *changed = NULL;
+    if (!layout || !PyArg_ParseTuple(layout, "O!SO!", &PyTuple_Type, &names, &kinds, &PyTuple_Type, &changed)) {
+        Py_XDECREF(layout);
+        log_exception(inst, "fmi_value_layout");
+        return -1;
+    }
+    Py_ssize_t n = PyTuple_GET_SIZE(names), m = PyTuple_GET_SIZE(changed);
+    int bad = PyBytes_GET_SIZE(kinds) != n;
+    inst->names = calloc(n ? n : 1, sizeof *inst->names);
+    inst->reals = calloc(n ? n : 1, sizeof *inst->reals);
+    inst->ints = calloc(n ? n : 1, sizeof *inst->ints);
+    inst->kinds = malloc(n ? n : 1);
+    inst->is_dirty = calloc(n ? n : 1, 1);
+    inst->dirty = malloc((n ? n : 1) * sizeof *inst->dirty);
+    inst->after_step = malloc((m ? m : 1) * sizeof *inst->after_step);
+    if (!inst->names || !inst->reals || !inst->ints || !inst->kinds || !inst->is_dirty || !inst->dirty ||
+        !inst->after_step)
+        bad = 1;
+    inst->nvr = bad ? 0 : n;
+    for (Py_ssize_t i = 0; !bad && i < n; i++) {
+        char kind = PyBytes_AS_STRING(kinds)[i];
+        PyObject *name = PyTuple_GET_ITEM(names, i);
+        inst->kinds[i] = kind == 'R' || kind == 'I' || kind == 'B' ? kind : '-';
+        if (inst->kinds[i] != '-' && !PyUnicode_Check(name))
+            bad = 1;
+        Py_INCREF(name);
+        inst->names[i] = name;
+    }
+    for (Py_ssize_t k = 0; !bad && k < m; k++) {
+        Py_ssize_t vr = PyLong_AsSsize_t(PyTuple_GET_ITEM(changed, k));
+        bad = vr < 0 || vr >= n;
+        inst->after_step[k] = vr;
+    }
+    inst->n_after_step = m;
+    Py_DECREF(layout);
+    if (bad) {
+        PyErr_Clear();
+        drop_store(inst);
+        host_log(inst, fmi2Error, "logStatusError", "fmi_value_layout returned an inconsistent layout");
+        return -1;
+    }
+    return push(inst, 0) == fmi2OK ? 0 : -1;
+}
+
+static const char *kind_name(char kind)
+{
+    return kind == 'R' ? "Real" : kind == 'I' ? "Integer" : kind == 'B' ? "Boolean" : "String";
+}
+
+/* Every value reference of the call is one of this kind, or the call fails, logged. */
+static int references_are(Instance *inst, const char *fmi, char kind, const fmi2ValueReference vr[], size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= (fmi2ValueReference)inst->nvr || inst->kinds[vr[i]] != kind) {
+            char text[400];
+            PyGILState_STATE gil = PyGILState_Ensure(); /* for the name; the values need no GIL */
+            if (vr[i] >= (fmi2ValueReference)inst->nvr)
+                snprintf(text, sizeof text, "%s: %s: value reference %u is not a variable of this FMU "
+                         "(valid are 0 to %ld)", inst->name, fmi, vr[i], (long)inst->nvr - 1);
+            else
+                snprintf(text, sizeof text, "%s: %s: value reference %u is the %s variable '%s', not a %s one",
+                         inst->name, fmi, vr[i], kind_name(inst->kinds[vr[i]]),
+                         PyUnicode_Check(inst->names[vr[i]]) ? PyUnicode_AsUTF8(inst->names[vr[i]]) : "?",
+                         kind_name(kind));
+            PyGILState_Release(gil);
+            host_log(inst, fmi2Error, "logStatusError", text);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void mark_dirty(Instance *inst, fmi2ValueReference vr)
+{
+    if (!inst->is_dirty[vr]) {
+        inst->is_dirty[vr] = 1;
+        inst->dirty[inst->n_dirty++] = vr;
+    }
+}
+
 #define BEGIN                                                   \
     Instance *inst = (Instance *)c;                             \
     if (!inst || !inst->slave)                                  \
@@ -334,19 +526,25 @@ static fmi2Status call(Instance *inst, const char *method, PyObject *args, PyObj
         log_exception(inst, method);
         return fmi2Error;
     }
+    if (pull(inst) != fmi2OK) {
+        Py_XDECREF(args);
+        return fmi2Error;
+    }
     PyObject *f = PyObject_GetAttrString(inst->slave, method);
     PyObject *r = f ? PyObject_CallObject(f, args) : NULL;
     Py_XDECREF(f);
     Py_XDECREF(args);
     if (!r) {
         log_exception(inst, method);
+        push(inst, 0); /* what the slave did before it raised stays readable */
+        PyErr_Clear();
         return fmi2Error;
     }
     if (result)
         *result = r;
     else
         Py_DECREF(r);
-    return fmi2OK;
+    return push(inst, 0);
 }
 
 static PyObject *refs(const fmi2ValueReference vr[], size_t n)
@@ -384,18 +582,31 @@ static PyObject *cached_refs(Instance *inst, int kind, const fmi2ValueReference 
 static fmi2Status call2(Instance *inst, PyObject *name, const char *what, PyObject *a, PyObject *b,
                         PyObject **result)
 {
+    if (pull(inst) != fmi2OK) {
+        Py_XDECREF(a);
+        Py_XDECREF(b);
+        return fmi2Error;
+    }
     PyObject *r = a ? PyObject_CallMethodObjArgs(inst->slave, name, a, b, NULL) : NULL;
     Py_XDECREF(a);
     Py_XDECREF(b);
+    int after_step = name == s_do_step;
     if (!r) {
         log_exception(inst, what);
+        push(inst, after_step);
+        PyErr_Clear();
         return fmi2Error;
     }
     if (result)
         *result = r;
     else
         Py_DECREF(r);
-    return fmi2OK;
+    fmi2Status pushed = push(inst, after_step);
+    if (pushed != fmi2OK && result) {
+        Py_DECREF(r);
+        *result = NULL;
+    }
+    return pushed;
 }
 
 /* --- instances ---------------------------------------------------------------------------------- */
@@ -462,6 +673,12 @@ EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resource
     if (inst->log_queue && !PyList_Check(inst->log_queue))
         Py_CLEAR(inst->log_queue);
     PyErr_Clear();
+    if (bind_store(inst) < 0) {
+        flush_log(inst);
+        Py_CLEAR(inst->log_queue);
+        Py_CLEAR(inst->slave);
+        goto fail;
+    }
     flush_log(inst);
     Py_DECREF(module);
     inst->cls = cls;        /* kept for fmi2Reset */
@@ -490,6 +707,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
         return;
     PyGILState_STATE gil = PyGILState_Ensure();
     flush_log(inst);
+    drop_store(inst);
     Py_XDECREF(inst->slave);
     Py_XDECREF(inst->log_queue);
     Py_XDECREF(inst->strings);
@@ -591,6 +809,8 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
             Py_CLEAR(inst->log_queue);
         PyErr_Clear();
         Py_CLEAR(inst->strings);
+        if (bind_store(inst) < 0)
+            status = fmi2Error;
     }
     END
 }
@@ -616,12 +836,19 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
 
 /* --- values ------------------------------------------------------------------------------------- */
 
-#define GETTER(fmi, method, kind, name, ctype, convert)                                           \
+#define GETTER(fmi, method, kind, name, ctype, convert, store_kind, store)                                           \
     EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype v[])    \
     {                                                                                              \
         if (!c || !((Instance *)c)->slave)                                                         \
             return fmi2Error;                                                                      \
-        { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi) }                                    \
+        { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi)                                      \
+          if (inst->nvr) { /* from the store, no Python */                                         \
+              if (!references_are(inst, #fmi, store_kind, vr, n))                                  \
+                  return fmi2Error;                                                                \
+              for (size_t i = 0; i < n; i++)                                                       \
+                  v[i] = (ctype)inst->store[vr[i]];                                                \
+              return fmi2OK;                                                                       \
+          } }                                                                                      \
         BEGIN                                                                                      \
         PyObject *r = NULL;                                                                        \
         status = call2(inst, name, method, cached_refs(inst, kind, vr, n), NULL, &r);             \
@@ -646,10 +873,11 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
         END                                                                                        \
     }
 
-GETTER(fmi2GetReal, "get_real", GET_REAL, s_get_real, fmi2Real, PyFloat_AsDouble(item))
-GETTER(fmi2GetInteger, "get_integer", GET_INTEGER, s_get_integer, fmi2Integer, (fmi2Integer)PyLong_AsLong(item))
+GETTER(fmi2GetReal, "get_real", GET_REAL, s_get_real, fmi2Real, PyFloat_AsDouble(item), 'R', reals)
+GETTER(fmi2GetInteger, "get_integer", GET_INTEGER, s_get_integer, fmi2Integer, (fmi2Integer)PyLong_AsLong(item),
+       'I', ints)
 GETTER(fmi2GetBoolean, "get_boolean", GET_BOOLEAN, s_get_boolean, fmi2Boolean,
-       PyObject_IsTrue(item) == 1 ? fmi2True : fmi2False)
+       PyObject_IsTrue(item) == 1 ? fmi2True : fmi2False, 'B', ints)
 
 EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 {
@@ -681,12 +909,21 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
     END
 }
 
-#define SETTER(fmi, method, kind, name, ctype, convert)                                           \
+#define SETTER(fmi, method, kind, name, ctype, convert, store_kind, store, store_value)                                           \
     EXPORT fmi2Status fmi(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype v[]) \
     {                                                                                              \
         if (!c || !((Instance *)c)->slave)                                                         \
             return fmi2Error;                                                                      \
-        { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi) }                                    \
+        { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi)                                      \
+          if (inst->nvr) { /* into the store; the slave gets them before its next call */          \
+              if (!references_are(inst, #fmi, store_kind, vr, n))                                  \
+                  return fmi2Error;                                                                \
+              for (size_t i = 0; i < n; i++) {                                                     \
+                  inst->store[vr[i]] = store_value;                                                \
+                  mark_dirty(inst, vr[i]);                                                         \
+              }                                                                                    \
+              return fmi2OK;                                                                       \
+          } }                                                                                      \
         BEGIN                                                                                      \
         PyObject *values = PyList_New((Py_ssize_t)n);                                              \
         for (size_t i = 0; values && i < n; i++)                                                   \
@@ -701,9 +938,11 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
         END                                                                                        \
     }
 
-SETTER(fmi2SetReal, "set_real", SET_REAL, s_set_real, fmi2Real, PyFloat_FromDouble(v[i]))
-SETTER(fmi2SetInteger, "set_integer", SET_INTEGER, s_set_integer, fmi2Integer, PyLong_FromLong(v[i]))
-SETTER(fmi2SetBoolean, "set_boolean", SET_BOOLEAN, s_set_boolean, fmi2Boolean, PyBool_FromLong(v[i]))
+SETTER(fmi2SetReal, "set_real", SET_REAL, s_set_real, fmi2Real, PyFloat_FromDouble(v[i]), 'R', reals, v[i])
+SETTER(fmi2SetInteger, "set_integer", SET_INTEGER, s_set_integer, fmi2Integer, PyLong_FromLong(v[i]),
+       'I', ints, v[i])
+SETTER(fmi2SetBoolean, "set_boolean", SET_BOOLEAN, s_set_boolean, fmi2Boolean, PyBool_FromLong(v[i]),
+       'B', ints, v[i] != fmi2False)
 
 EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
 {

@@ -19,6 +19,7 @@ from fmpy.fmi2 import fmi2Real
 
 from ..status import Status
 from ..systems.model import Endpoint, System
+from . import stepper
 from .slave import FmiCallFailed, Read, Slave
 
 _WARNING = Status.WARNING
@@ -118,10 +119,12 @@ def constant(value: float):
 
 
 class InputModifiers:
-    """What manipulators may do to inputs: fix one at a value from now on, or release it."""
+    """What manipulators may do to inputs: fix one at a value from now on, or release it.
+    ``changed()`` is called after each change (the C loop re-points its inputs)."""
 
-    def __init__(self, steps: dict[str, ComponentStep]):
+    def __init__(self, steps: dict[str, ComponentStep], changed=lambda: None):
         self._steps = steps
+        self._changed = changed
 
     def set(self, target: Endpoint | str, value: float) -> None:
         """Fix the input ``target`` ("component.variable" or an Endpoint) at ``value`` from now on."""
@@ -129,20 +132,34 @@ class InputModifiers:
         step = self._steps[target.component]
         j = step.positions[target.variable]
         step.fixed[:] = [(k, v) for k, v in step.fixed if k != j] + [(j, float(value))]
+        self._changed()
 
     def release(self, target: Endpoint | str) -> None:
         target = Endpoint.parse(target) if isinstance(target, str) else target
         step = self._steps[target.component]
         j = step.positions[target.variable]
         step.fixed[:] = [(k, v) for k, v in step.fixed if k != j]
+        self._changed()
 
 
 class Algorithm:
-    """Steps the components in ``order``."""
+    """Steps the components in ``order``; ``step`` is the C loop (stepper.py) where it is
+    available and every FMI function is a loaded C function, else the Python one below."""
     name = ""
 
     def __init__(self, steps: dict[str, ComponentStep], order: list[str]):
         self.sequence = [steps[n] for n in order]
+        self.native = None
+        lib = stepper.library()
+        if lib is not None and all(stepper.is_c_function(f) for c in self.sequence
+                                   for f in (c.set_real, c.do_step, *(r.function for r in c.reads))):
+            self.native = stepper.NativeSteps(lib, self.sequence, jacobi=self.name == "jacobi")
+            self.step = self.native.step
+
+    def inputs_changed(self) -> None:
+        """An input modifier fixed or released an input."""
+        if self.native is not None:
+            self.native.refresh()
 
     def propagate(self, t: float) -> None:
         """Initialization: inputs from the current outputs, in stepping order."""

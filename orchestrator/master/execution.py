@@ -99,7 +99,7 @@ class Execution:
         steps = plan(system, self.slaves, exposed)
         order = stepping_order(system)
         self.algorithm = ALGORITHMS[system.algorithm](steps, order)
-        self.inputs = InputModifiers(steps)
+        self.inputs = InputModifiers(steps, self.algorithm.inputs_changed)
         return Observable(system, self.algorithm.name, order, system.steps,
                           {name: ComponentView(slave) for name, slave in self.slaves.items()})
 

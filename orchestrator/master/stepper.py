@@ -1,0 +1,164 @@
+"""The stepping loop in C (stepper.c): one call from Python a step instead of one per FMI function.
+
+A step of four FMUs is about twenty FMI calls; from Python each costs about 1 us of ctypes
+argument conversion whatever the FMU does (docs/performance.md). ``NativeSteps`` hands the same
+functions, components and ctypes arrays the Python loop uses (``ComponentStep``) to C, which
+makes the same calls in the same order: the results are identical, bit for bit
+(tests/test_stepper.py runs both).
+
+The library is compiled at first use with the machine's C compiler into the user's cache
+(``$XDG_CACHE_HOME/orchestrator`` or ``~/.cache/orchestrator``; a temporary folder where that is
+not writable), named by the source's hash, so a changed source builds anew and concurrent
+processes never see a half-written file. Without a compiler, or with ``ORCHESTRATOR_STEPPER=python``
+in the environment, the Python loop runs.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sysconfig
+import tempfile
+from pathlib import Path
+
+from .slave import FmiCallFailed
+
+SOURCE = Path(__file__).with_name("stepper.c")
+MAX_READS = 3
+ENVIRONMENT = "ORCHESTRATOR_STEPPER"  # "python": the Python loop; anything else: C where it builds
+
+_library: list = []  # [CDLL or None], once per process
+
+
+class Part(ctypes.Structure):
+    """stepper.c's Part: one component's part of a step."""
+    _fields_ = [("component", ctypes.c_void_p),
+                ("set_real", ctypes.c_void_p),
+                ("do_step", ctypes.c_void_p),
+                ("n_inputs", ctypes.c_size_t),
+                ("input_refs", ctypes.c_void_p),
+                ("input_values", ctypes.c_void_p),
+                ("sources", ctypes.c_void_p),
+                ("n_reads", ctypes.c_size_t),
+                ("get", ctypes.c_void_p * MAX_READS),
+                ("read_refs", ctypes.c_void_p * MAX_READS),
+                ("read_values", ctypes.c_void_p * MAX_READS),
+                ("read_counts", ctypes.c_size_t * MAX_READS)]
+
+
+class Failure(ctypes.Structure):
+    _fields_ = [("part", ctypes.c_size_t), ("call", ctypes.c_int)]
+
+
+def cache_folder() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "orchestrator"
+
+
+def _compile(target: Path) -> bool:
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        return False
+    target.parent.mkdir(parents=True, exist_ok=True)
+    partial = target.with_name(f".{target.name}.{os.getpid()}.partial")
+    try:
+        subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", str(SOURCE), "-o", str(partial)],
+                       check=True, capture_output=True, timeout=120)
+        os.replace(partial, target)  # atomic: another process sees the whole library or none
+        return True
+    except (OSError, subprocess.SubprocessError):
+        partial.unlink(missing_ok=True)
+        return False
+
+
+def library():
+    """The compiled stepper.c, or None (no compiler, or the Python loop was asked for)."""
+    if os.environ.get(ENVIRONMENT, "").strip().lower() == "python":
+        return None
+    if _library:
+        return _library[0]
+    digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:16]
+    name = f"stepper-{digest}-{sysconfig.get_platform()}.so"
+    lib = None
+    for folder in (cache_folder(), Path(tempfile.gettempdir()) / f"orchestrator-{os.getuid()}"):
+        path = folder / name
+        try:
+            if path.is_file() or _compile(path):
+                lib = ctypes.CDLL(str(path))
+                break
+        except OSError:
+            continue
+    if lib is not None:
+        fn = lib.orchestrator_step
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                       ctypes.c_void_p]
+        fn.restype = ctypes.c_int
+    _library.append(lib)
+    return lib
+
+
+def is_c_function(f) -> bool:
+    """A loaded C function (a ctypes function pointer), not a Python wrapper."""
+    return isinstance(f, ctypes._CFuncPtr)
+
+
+def _address(obj) -> int:
+    return ctypes.cast(obj, ctypes.c_void_p).value or 0
+
+
+class NativeSteps:
+    """The C loop over ``sequence`` (ComponentSteps, in stepping order); ``step(t, h)`` as the
+    Python algorithms' step. The input modifiers' fixed values are read through ``refresh``."""
+
+    def __init__(self, lib, sequence: list, jacobi: bool):
+        self.sequence = sequence
+        self._fn = lib.orchestrator_step
+        self._jacobi = 1 if jacobi else 0
+        self._parts = (Part * len(sequence))()
+        self._failure = Failure()
+        self._keep: list = []  # the ctypes objects the parts point into
+        self._cells: list = []  # per part: its sources and the fixed values' cells
+        for part, c in zip(self._parts, sequence):
+            part.component = c.component
+            part.set_real, part.do_step = _address(c.set_real), _address(c.do_step)
+            part.n_inputs = c.n_inputs
+            part.input_refs = _address(c.input_refs) if c.n_inputs else None
+            part.input_values = _address(c.input_values) if c.n_inputs else None
+            sources = (ctypes.c_void_p * max(c.n_inputs, 1))()
+            fixed = (ctypes.c_double * max(c.n_inputs, 1))()
+            self._cells.append((sources, fixed))
+            part.sources = _address(sources)
+            if len(c.reads) > MAX_READS:
+                raise ValueError("a component reads more than three value types")
+            part.n_reads = len(c.reads)
+            for r, read in enumerate(c.reads):
+                part.get[r] = _address(read.function)
+                part.read_refs[r] = _address(read.refs)
+                part.read_values[r] = _address(read.values)
+                part.read_counts[r] = read.count
+            self._keep += [sources, fixed]
+        self.refresh()
+        self._args = (ctypes.byref(self._parts), len(sequence), self._jacobi)
+        self._where = ctypes.byref(self._failure)
+
+    def refresh(self) -> None:
+        """Point each input at its source: its connection's, or its fixed cell if an input
+        modifier fixed it (ComponentStep.fixed), as ComponentStep.feed would."""
+        for c, (sources, fixed) in zip(self.sequence, self._cells):
+            size = ctypes.sizeof(ctypes.c_double)
+            for src, i, j in c.copies:
+                sources[j] = ctypes.addressof(src) + i * size
+            for j, value in c.fixed:
+                fixed[j] = value
+                sources[j] = ctypes.addressof(fixed) + j * size
+
+    def step(self, t: float, h: float) -> None:
+        parts, n, jacobi = self._args
+        status = self._fn(parts, n, jacobi, t, h, self._where)
+        if status:
+            c = self.sequence[self._failure.part]
+            call = self._failure.call
+            name = "fmi2SetReal" if call == 0 else "fmi2DoStep" if call == 1 else c.reads[call - 2].fmi_name
+            raise FmiCallFailed(c.name, name, status, t)
