@@ -97,8 +97,8 @@ class QPAllocator:
         if not self._set_up:
             self.solver.setup(P=P, c=c, x_l=lower, x_u=upper)
             self._set_up = True
-        else:
-            self.solver.update(P=P, c=c, x_l=lower, x_u=upper)
+        else:  # by position (P, c, A, b, G, h_l, h_u, x_l, x_u): pybind11 parses keywords slowly
+            self.solver.update(P, c, None, None, None, None, None, lower, upper)
         status = self.solver.solve()
         result = self.solver.result
         return result.x.tolist(), int(status.value), int(result.info.iter)  # floats, not numpy scalars

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+from math import isfinite
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -255,31 +256,34 @@ class AuvSlave(Fmi2Slave):
         except ParameterError as err:
             self.model = None
             return self.refuse(str(err))
+        self._last_good = [getattr(self, n) for n in self._real_results]  # what a diverged step restores
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.model is None:
             return self.refuse("doStep without a successful exitInitializationMode")
         d = self.__dict__
-        if not math.isfinite(sum([d[n] for n in self._inputs])):  # one test for all; then which one
+        if not isfinite(sum([d[n] for n in self._inputs])):  # one test for all; then which one
             for name in self._inputs:
                 value = d[name]
-                if not math.isfinite(value):
+                if not isfinite(value):
                     return self.refuse(f"input '{name}' = {value!r} at t = {current_time:g} s is invalid: "
                                        f"valid is a finite number; the step was not taken")
-        if not (step_size > 0.0 and math.isfinite(step_size)):
+        if not (step_size > 0.0 and isfinite(step_size)):
             return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
-        before = [d[n] for n in self._real_results]
         self.step(current_time, step_size)
+        results = [d[n] for n in self._real_results]
         # one test for all of them (a sum of huge finite values may overflow: then look at each)
-        bad = None if math.isfinite(sum([d[n] for n in self._real_results])) else \
-            next((n for n in self._real_results if not math.isfinite(d[n])), None)
-        if bad is not None:
-            value = d[bad]
-            for n, v in zip(self._real_results, before):  # the host keeps reading the last good values
-                d[n] = v
-            return self.refuse(f"the step from t = {current_time:g} s made '{bad}' = {value!r}: the model "
-                               f"diverged (check its parameters); the step was not taken")
-        return True
+        if isfinite(sum(results)):
+            self._last_good = results
+            return True
+        bad = next((n for n, v in zip(self._real_results, results) if not isfinite(v)), None)
+        if bad is None:
+            self._last_good = results
+            return True
+        value = d[bad]
+        d.update(zip(self._real_results, self._last_good))  # the host keeps reading the last good values
+        return self.refuse(f"the step from t = {current_time:g} s made '{bad}' = {value!r}: the model "
+                           f"diverged (check its parameters); the step was not taken")
 
     # --- values ---------------------------------------------------------------------------
     def fmi_value_layout(self) -> tuple[tuple, bytes, tuple]:

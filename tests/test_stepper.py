@@ -3,6 +3,7 @@ Python loop's order: every signal identical, bit for bit, for both algorithms, w
 modifiers that fix and release an input, and a failing call named as the Python loop names it."""
 from __future__ import annotations
 
+import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -89,3 +90,22 @@ def test_a_failing_step_is_named_by_component_call_and_time(loop, monkeypatch):
     assert result.reason.startswith("plant: fmi2DoStep returned error at t = 3 s")
     assert "input 'delta_cmd' = nan" in result.reason
     assert result.steps == 300
+
+
+def test_the_cached_prototypes_are_the_ones_fmpy_derives():
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from orchestrator.master.slave import FMU2SlaveCached, unpacked
+    path = ROOT / "fmus" / "Plant.fmu"
+    md = read_model_description(str(path))
+    kw = dict(guid=md.guid, unzipDirectory=unpacked(path), modelIdentifier=md.coSimulation.modelIdentifier)
+    fmpy_own = FMU2Slave(**kw)
+    FMU2SlaveCached(**kw)             # the first instance derives them (if none did before)
+    cached = FMU2SlaveCached(**kw)    # a later one takes them from the cache
+    assert FMU2SlaveCached._prototypes
+    assert set(cached._functions) == set(fmpy_own._functions)
+    for name, f in fmpy_own._functions.items():
+        g = cached._functions[name]
+        assert (g.argnames, g.argtypes, g.restype) == (f.argnames, f.argtypes, f.restype), name
+        assert ctypes.cast(g, ctypes.c_void_p).value == ctypes.cast(f, ctypes.c_void_p).value, name

@@ -66,6 +66,7 @@ typedef struct {
     Py_ssize_t *after_step, n_after_step;
     Py_ssize_t *dirty, n_dirty;        /* set by the host since the slave last saw them */
     char *is_dirty;
+    Py_ssize_t status_vr;              /* fmi_status in the store, or -1 */
 } Instance;
 
 /* Method and attribute names, made once (interned: the lookups compare pointers). */
@@ -310,6 +311,8 @@ static void log_exception(Instance *inst, const char *what)
 /* fmi2Error when the instance refused (its fmi_status attribute is fmi2Error or worse). */
 static fmi2Status with_refusal(Instance *inst, fmi2Status s)
 {
+    if (inst->status_vr >= 0) /* the store has it: pushed after every call into the slave */
+        return inst->ints[inst->status_vr] >= fmi2Error && s < fmi2Error ? fmi2Error : s;
     PyObject *v = PyObject_GetAttr(inst->slave, s_fmi_status);
     if (!v) {
         PyErr_Clear();
@@ -340,6 +343,7 @@ static void drop_store(Instance *inst)
     inst->kinds = inst->is_dirty = NULL;
     inst->after_step = inst->dirty = NULL;
     inst->nvr = inst->n_after_step = inst->n_dirty = 0;
+    inst->status_vr = -1;
 }
 
 /* One attribute into the store; -1 with a Python exception. */
@@ -445,6 +449,8 @@ static int bind_store(Instance *inst)
         inst->kinds[i] = kind == 'R' || kind == 'I' || kind == 'B' ? kind : '-';
         if (inst->kinds[i] != '-' && !PyUnicode_Check(name))
             bad = 1;
+        else if (kind == 'I' && PyUnicode_Compare(name, s_fmi_status) == 0)
+            inst->status_vr = i;
         Py_INCREF(name);
         inst->names[i] = name;
     }
@@ -587,7 +593,9 @@ static fmi2Status call2(Instance *inst, PyObject *name, const char *what, PyObje
         Py_XDECREF(b);
         return fmi2Error;
     }
-    PyObject *r = a ? PyObject_CallMethodObjArgs(inst->slave, name, a, b, NULL) : NULL;
+    PyObject *stack[4] = {NULL, inst->slave, a, b}; /* [0]: the slot vectorcall may borrow */
+    PyObject *r = a ? PyObject_VectorcallMethod(name, stack + 1, (b ? 3 : 2) | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL)
+                    : NULL;
     Py_XDECREF(a);
     Py_XDECREF(b);
     int after_step = name == s_do_step;
@@ -632,6 +640,7 @@ EXPORT fmi2Component fmu_python_instantiate(fmi2String name, fmi2String resource
     Instance *inst = calloc(1, sizeof *inst);
     if (!inst)
         return NULL;
+    inst->status_vr = -1;
     inst->cb = *functions;
     inst->name = strdup(name ? name : "");
     if (!inst->name) {

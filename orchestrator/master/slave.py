@@ -57,6 +57,34 @@ class Read:
     fmi_name: str
 
 
+class FMU2SlaveCached(FMU2Slave):
+    """fmpy's FMU2Slave with its FMI functions' prototypes derived once per process.
+
+    fmpy derives each function's argument and result types from its Python method's signature
+    (``inspect.signature``) at every instantiation: about 4 ms per FMU, measured, a quarter of a
+    short campaign case. They are the same for every instance, so the first instance's are kept
+    and later instances only look the functions up in their library. Any surprise (another fmpy)
+    falls back to fmpy's own loading. (The name must start with "FMU2": fmpy picks the FMI
+    version's function prefix by the class's name.)
+    """
+    _prototypes: dict = {}
+
+    def _loadFunctions(self) -> None:
+        prototypes = FMU2SlaveCached._prototypes
+        if prototypes:
+            try:
+                for name, (argnames, argtypes, restype) in prototypes.items():
+                    f = getattr(self.dll, name)
+                    f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
+                    self._functions[name] = f
+                return
+            except Exception:
+                self._functions.clear()
+        super()._loadFunctions()
+        if not prototypes:
+            prototypes.update({name: (f.argnames, f.argtypes, f.restype) for name, f in self._functions.items()})
+
+
 class Slave:
     """An instantiated FMU. ``values[type]`` hold the last values read of the ``read_variables``."""
 
@@ -78,7 +106,7 @@ class Slave:
         self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+        self.fmu = FMU2SlaveCached(guid=md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         try:
             self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
@@ -165,13 +193,23 @@ class Slave:
         return value.decode() if isinstance(value, bytes) else value
 
     def parameter_values(self) -> dict[str, str]:
-        """Every parameter as the FMU reports it after initialization, as text."""
-        out = {}
-        for v in self.variables.values():
-            if v.causality in ("parameter", "calculatedParameter"):
-                value = self.get(v.name)
-                out[v.name] = value if isinstance(value, str) else repr(value)
-        return out
+        """Every parameter as the FMU reports it after initialization, as text (one fmi2Get* call
+        per type, in the model description's order)."""
+        chosen = [v for v in self.variables.values() if v.causality in ("parameter", "calculatedParameter")]
+        values = {}
+        for kind, types in (("Real", ("Real",)), ("Integer", ("Integer", "Enumeration")), ("Boolean", ("Boolean",)),
+                            ("String", ("String",))):
+            of_kind = [v for v in chosen if v.type in types]
+            if not of_kind:
+                continue
+            try:
+                got = getattr(self.fmu, f"get{kind}")([v.vr for v in of_kind])
+            except FMICallException as err:
+                raise FmiCallFailed(self.name, err.function, err.status, 0.0) from None
+            for v, value in zip(of_kind, got):
+                values[v.name] = (value.decode() if isinstance(value, bytes) else value) if kind == "String" \
+                    else repr(bool(value)) if kind == "Boolean" else repr(value)
+        return {v.name: values[v.name] for v in chosen}
 
     # --- tear-down --------------------------------------------------------------------------
     def close(self, terminate: bool) -> None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+from math import isfinite
 import os
 import signal
 import struct
@@ -107,6 +108,12 @@ class LogFile:
                 channel_id = w.register_channel(ch["topic"], "json", schema_id, metadata=ch["metadata"])
             self.channels.append((channel_id, enc, nr + ni + nb))
         self.step = struct.Struct(fmt)
+        # (channel id, encoder, count, offset in the step's record) of the channels that are logged
+        self._logged, offset = [], 1
+        for channel_id, enc, n in self.channels:
+            if channel_id is not None:
+                self._logged.append((channel_id, enc, n, offset))
+            offset += n
         self.messages = 0
         self.busy = 0.0  # seconds spent encoding and writing messages
         self._sequence = 0
@@ -114,13 +121,21 @@ class LogFile:
     def values(self, payload: bytes) -> None:
         start = time.perf_counter()
         add = self.writer.add_message
+        # A channel of all its variables and no Boolean: its template straight on the step's slice,
+        # when every value of the step is finite (one sum tests them all); otherwise encode().
+        plain = [(channel_id, enc.template, offset, offset + n) for channel_id, enc, n, offset in self._logged]
+        shaped = all(enc.all and not enc.bools for _, enc, _, _ in self._logged)
+        count = 0
         for record in self.step.iter_unpack(payload):
-            stamp, offset = record[0], 1
-            for channel_id, enc, n in self.channels:
-                if channel_id is not None:
+            stamp = record[0]
+            if shaped and isfinite(sum(record)):
+                for channel_id, template, lo, hi in plain:
+                    add(channel_id, stamp, (template % record[lo:hi]).encode(), stamp)
+            else:
+                for channel_id, enc, n, offset in self._logged:
                     add(channel_id, stamp, enc.encode(record[offset:offset + n]), stamp)
-                    self.messages += 1
-                offset += n
+            count += 1
+        self.messages += count * len(self._logged)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
             self.flush()

@@ -39,6 +39,17 @@ SEND_BYTES, SEND_SECONDS = 1 << 16, 0.25
 _STAMP = struct.Struct("<q")
 
 
+def _widen(pipe) -> None:
+    """A 1 MiB pipe where Linux allows it (64 KiB by default): the loop then never waits for the
+    writer's moments of slowness (a chunk's compression, an fsync), only for a writer slower on
+    average, which the end of the run waits for anyway."""
+    try:
+        import fcntl
+        fcntl.fcntl(pipe.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+    except (ImportError, OSError, ValueError):
+        pass  # not Linux, or above /proc/sys/fs/pipe-max-size: the default size works, slower
+
+
 def ns(t: float) -> int:
     return int(round(t * 1e9))
 
@@ -79,6 +90,7 @@ class McapLogger(Observer):
         self.process = subprocess.Popen([sys.executable, "-m", "orchestrator.records.logwriter"], stdin=subprocess.PIPE,
                                         stdout=subprocess.PIPE, stderr=self._errors)
         self.pipe = self.process.stdin
+        _widen(self.pipe)
         self.messages = 0
         self.channels_per_step = 0
         self._arrays: list = []
