@@ -15,16 +15,15 @@ Frames: one kind byte, a little-endian uint32 length, the payload.
 from __future__ import annotations
 
 import json
-import math
-from math import isfinite
 import os
 import signal
 import struct
 import sys
 import time
 
+import orjson
+
 HEADER = struct.Struct("<cI")
-_BOOL = ("false", "true")
 _JSON_TYPES = {"Real": "number", "Integer": "integer", "Boolean": "boolean"}
 FOXGLOVE_LOG_SCHEMA = {
     "title": "foxglove.Log", "type": "object",
@@ -42,7 +41,9 @@ def frame(kind: bytes, payload: bytes) -> bytes:
 
 
 class ChannelEncoder:
-    """JSON text of one component's variables, by a format string made once.
+    """JSON text of one component's variables (orjson: exact shortest floats, about five times
+    faster than formatting them in Python, which made the writer slower than the master's loop;
+    a non-finite value is written as null, as JSON has no NaN).
 
     ``variables`` are (name, type, unit, description, causality), Reals then Integers then
     Booleans, in the order their values arrive; ``selected`` the names to log (None: all).
@@ -54,23 +55,17 @@ class ChannelEncoder:
         self.keep = keep
         self.all = selected is None
         self.variables = [variables[i] for i in keep]
-        self.bools = [k for k, i in enumerate(keep) if variables[i][1] == "Boolean"]
-        formats = {"Real": "%r", "Integer": "%d", "Boolean": "%s"}
-        self.template = "{" + ",".join(f'"{v[0]}":{formats[v[1]]}' for v in self.variables) + "}"
+        self.names = [v[0] for v in self.variables]
+        self.booleans = [v[0] for v in self.variables if v[1] == "Boolean"]  # arrive as int32 0/1
         self.counts = [sum(v[1] == t for v in variables) for t in ("Real", "Integer", "Boolean")]
 
     def encode(self, values: tuple) -> bytes:
         if not self.all:
-            values = tuple(values[i] for i in self.keep)
-        if self.bools:
-            values = list(values)
-            for k in self.bools:
-                values[k] = _BOOL[values[k] != 0]
-        text = self.template % tuple(values)
-        if ":nan" in text or ":inf" in text or ":-inf" in text:  # not JSON: null them
-            text = json.dumps({v[0]: (x if not isinstance(x, float) or math.isfinite(x) else None)
-                               for v, x in zip(self.variables, values)})
-        return text.encode()
+            values = [values[i] for i in self.keep]
+        message = dict(zip(self.names, values))
+        for name in self.booleans:
+            message[name] = message[name] != 0
+        return orjson.dumps(message)
 
     def schema(self, title: str) -> bytes:
         props = {}
@@ -120,22 +115,14 @@ class LogFile:
 
     def values(self, payload: bytes) -> None:
         start = time.perf_counter()
-        add = self.writer.add_message
-        # A channel of all its variables and no Boolean: its template straight on the step's slice,
-        # when every value of the step is finite (one sum tests them all); otherwise encode().
-        plain = [(channel_id, enc.template, offset, offset + n) for channel_id, enc, n, offset in self._logged]
-        shaped = all(enc.all and not enc.bools for _, enc, _, _ in self._logged)
+        add, logged = self.writer.add_message, self._logged
         count = 0
         for record in self.step.iter_unpack(payload):
             stamp = record[0]
-            if shaped and isfinite(sum(record)):
-                for channel_id, template, lo, hi in plain:
-                    add(channel_id, stamp, (template % record[lo:hi]).encode(), stamp)
-            else:
-                for channel_id, enc, n, offset in self._logged:
-                    add(channel_id, stamp, enc.encode(record[offset:offset + n]), stamp)
+            for channel_id, enc, n, offset in logged:
+                add(channel_id, stamp, enc.encode(record[offset:offset + n]), stamp)
             count += 1
-        self.messages += count * len(self._logged)
+        self.messages += count * len(logged)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
             self.flush()
