@@ -224,6 +224,10 @@ class AuvSlave(Fmi2Slave):
                                    if s.causality in (OUTPUT, LOCAL) and s.kind is float)
         self._real_parameters = tuple(s.name for s in self.VARIABLES
                                       if s.causality == PARAMETER and s.kind is float)
+        # what a step changes, checked after it: the Reals (pythonfmu's binary), or every output
+        # and local in the native layer's order once it asked for fmi_value_layout
+        self._step_results = self._real_results
+        self._shimmed_store = False
 
     # --- what each FMU provides -------------------------------------------------------------
     def make_model(self):
@@ -256,7 +260,7 @@ class AuvSlave(Fmi2Slave):
         except ParameterError as err:
             self.model = None
             return self.refuse(str(err))
-        self._last_good = [getattr(self, n) for n in self._real_results]  # what a diverged step restores
+        self._last_good = [getattr(self, n) for n in self._step_results]  # what a diverged step restores
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.model is None:
@@ -271,17 +275,15 @@ class AuvSlave(Fmi2Slave):
         if not (step_size > 0.0 and isfinite(step_size)):
             return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
         self.step(current_time, step_size)
-        results = [d[n] for n in self._real_results]
+        names = self._step_results
+        results = [d[n] for n in names]
         # one test for all of them (a sum of huge finite values may overflow: then look at each)
-        if isfinite(sum(results)):
+        if isfinite(sum(results)) or all(isfinite(v) for v in results):
             self._last_good = results
-            return True
-        bad = next((n for n, v in zip(self._real_results, results) if not isfinite(v)), None)
-        if bad is None:
-            self._last_good = results
-            return True
+            return results if self._shimmed_store else True  # the values, for the native layer's store
+        bad = next(n for n, v in zip(names, results) if not isfinite(v))
         value = d[bad]
-        d.update(zip(self._real_results, self._last_good))  # the host keeps reading the last good values
+        d.update(zip(names, self._last_good))  # the host keeps reading the last good values
         return self.refuse(f"the step from t = {current_time:g} s made '{bad}' = {value!r}: the model "
                            f"diverged (check its parameters); the step was not taken")
 
@@ -300,6 +302,10 @@ class AuvSlave(Fmi2Slave):
             kinds += kind
         changed = tuple(vr for vr, v in self.vars.items() if kinds[vr:vr + 1] != b"-"
                         and v.causality in (Fmi2Causality.output, Fmi2Causality.local))
+        # From now on a step returns these values, in this order, to the layer (no look-ups there)
+        self._step_results = tuple(names[vr] for vr in changed)
+        self._last_good = [getattr(self, n) for n in self._step_results]
+        self._shimmed_store = True
         return tuple(names), bytes(kinds), changed
 
     # pythonfmu calls a getter closure per variable; a master reads every variable each step, so

@@ -346,30 +346,36 @@ static void drop_store(Instance *inst)
     inst->status_vr = -1;
 }
 
+/* One Python value into the store slot of ``vr``, converted as pythonfmu's getters convert it
+ * (float(), int(), truth); -1 with a Python exception. */
+static int store_value(Instance *inst, Py_ssize_t vr, PyObject *v)
+{
+    if (inst->kinds[vr] == 'R') {
+        double d = PyFloat_AsDouble(v);
+        inst->reals[vr] = d;
+        return d == -1.0 && PyErr_Occurred() ? -1 : 0;
+    }
+    if (inst->kinds[vr] == 'I') {
+        PyObject *i = PyLong_CheckExact(v) ? (Py_INCREF(v), v) : PyNumber_Long(v);
+        long l = i ? PyLong_AsLong(i) : -1;
+        Py_XDECREF(i);
+        inst->ints[vr] = (int)l;
+        return !i || (l == -1 && PyErr_Occurred()) ? -1 : 0;
+    }
+    int b = PyObject_IsTrue(v);
+    inst->ints[vr] = b == 1;
+    return b < 0 ? -1 : 0;
+}
+
 /* One attribute into the store; -1 with a Python exception. */
 static int push_one(Instance *inst, Py_ssize_t vr)
 {
     PyObject *v = PyObject_GetAttr(inst->slave, inst->names[vr]);
     if (!v)
         return -1;
-    int failed = 0;
-    if (inst->kinds[vr] == 'R') {
-        double d = PyFloat_AsDouble(v);
-        failed = d == -1.0 && PyErr_Occurred();
-        inst->reals[vr] = d;
-    } else if (inst->kinds[vr] == 'I') {
-        PyObject *i = PyNumber_Long(v); /* int(value), as pythonfmu's get_integer does */
-        long l = i ? PyLong_AsLong(i) : -1;
-        failed = !i || (l == -1 && PyErr_Occurred());
-        Py_XDECREF(i);
-        inst->ints[vr] = (int)l;
-    } else {
-        int b = PyObject_IsTrue(v);
-        failed = b < 0;
-        inst->ints[vr] = b == 1;
-    }
+    int failed = store_value(inst, vr, v);
     Py_DECREF(v);
-    return failed ? -1 : 0;
+    return failed;
 }
 
 /* The slave's values into the store: all of them, or what a step changes. */
@@ -381,6 +387,25 @@ static fmi2Status push(Instance *inst, int after_step)
     for (Py_ssize_t k = 0; k < n; k++) {
         Py_ssize_t vr = after_step ? inst->after_step[k] : k;
         if (inst->kinds[vr] != '-' && push_one(inst, vr) < 0) {
+            char what[320];
+            snprintf(what, sizeof what, "reading the value of '%s'", PyUnicode_AsUTF8(inst->names[vr]));
+            log_exception(inst, what);
+            return fmi2Error;
+        }
+    }
+    return fmi2OK;
+}
+
+/* A step's values as the slave returned them (a list in the order of after_step): no look-ups. */
+static fmi2Status push_list(Instance *inst, PyObject *values)
+{
+    if (PyList_GET_SIZE(values) != inst->n_after_step) {
+        host_log(inst, fmi2Error, "logStatusError", "do_step returned a list of the wrong length");
+        return fmi2Error;
+    }
+    for (Py_ssize_t k = 0; k < inst->n_after_step; k++) {
+        Py_ssize_t vr = inst->after_step[k];
+        if (store_value(inst, vr, PyList_GET_ITEM(values, k)) < 0) {
             char what[320];
             snprintf(what, sizeof what, "reading the value of '%s'", PyUnicode_AsUTF8(inst->names[vr]));
             log_exception(inst, what);
@@ -609,7 +634,7 @@ static fmi2Status call2(Instance *inst, PyObject *name, const char *what, PyObje
         *result = r;
     else
         Py_DECREF(r);
-    fmi2Status pushed = push(inst, after_step);
+    fmi2Status pushed = after_step && PyList_CheckExact(r) ? push_list(inst, r) : push(inst, after_step);
     if (pushed != fmi2OK && result) {
         Py_DECREF(r);
         *result = NULL;

@@ -86,7 +86,9 @@ def library():
         path = folder / name
         try:
             if path.is_file() or _compile(path):
-                lib = ctypes.CDLL(str(path))
+                # PyDLL: the GIL stays held through the step. The FMUs here are Python and take it
+                # anyway; a CDLL would drop it for the call and each FMU take it back, twice a step.
+                lib = ctypes.PyDLL(str(path))
                 break
         except OSError:
             continue
