@@ -179,7 +179,9 @@ def api_loop(calls: int = 1000, stop: float = 0.5) -> dict:
 
 
 def breakdown(stop: float, out: Path) -> dict:
-    """Variant (a) with every phase timed (the timers themselves cost a little)."""
+    """Variant (a) with every phase timed (the timers themselves cost a little). The timers are
+    Python wrappers around the FMI functions, so this run takes the Python stepping loop, not the
+    C one (orchestrator/master/stepper.py uses C only where every function is a C function)."""
     from orchestrator.master.algorithm import ComponentStep
     from orchestrator.master.slave import Read
     from orchestrator.records.mcap_logger import McapLogger
@@ -287,8 +289,9 @@ def main() -> int:
         print(f"| {LABELS[v]} | {med[v]:.3f} | {steps / med[v]:,.0f} | {med[v] / steps * 1e6:.1f} | "
               f"{min(samples[v]):.2f}-{max(samples[v]):.2f} |")
     ratios = {"a/c": med["a"] / med["c"], "b/c": med["b"] / med["c"], "d/a": med["d"] / med["a"],
-              "c/e": med["c"] / med["e"]}
-    targets = {"a/c": ("<=", 1.5), "b/c": ("<=", 1.15), "d/a": (">=", 2.0), "c/e": None}
+              "a/e": med["a"] / med["e"], "c/e": med["c"] / med["e"]}
+    # d/a and a/e: issue 21's targets (the master and its log near the models' own cost)
+    targets = {"a/c": ("<=", 1.5), "b/c": ("<=", 1.15), "d/a": (">=", 3.0), "a/e": ("<=", 2.0), "c/e": None}
     print()
     print("| ratio | value | target | met |")
     print("| --- | ---: | --- | --- |")
@@ -299,8 +302,9 @@ def main() -> int:
 
     bd = child("breakdown", args.stop, ssp)
     print()
-    print(f"Breakdown of (a), instrumented run ({bd['loop_s']:.2f} s with the timers); the JSON encoding and "
-          f"MCAP writing run in the writer process, beside the loop:")
+    print(f"Breakdown of (a), instrumented run ({bd['loop_s']:.2f} s with the timers, on the Python stepping "
+          f"loop: the timers are Python wrappers); the JSON encoding and MCAP writing run in the writer process, "
+          f"beside the loop:")
     print("| phase | s | share | µs/step |")
     print("| --- | ---: | ---: | ---: |")
     for k, v in sorted(bd["phases"].items(), key=lambda kv: -kv[1]):

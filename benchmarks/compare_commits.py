@@ -8,6 +8,11 @@ measured in one run, alternating, each in a fresh process (compare the ratios, n
   api   ``orchestrator.simulate("ssp/scenario3.json", stop_time=400, record=None)`` in a fresh
         interpreter: the same without the log
 
+  case  with ``--cases N``: the study's Monte Carlo campaign (ssp/campaigns/uncertainty-smc-ca.json,
+        scenario 3 for 80 s with the plant's constants and the disturbance drawn) on N random cases,
+        ``python -m orchestrator campaign run`` with 1 worker: the median of the cases' own wall time
+        (``wall_s`` in each row: the system's parameters, instantiation, the loop, the metrics)
+
 The base commit is checked out into a temporary git worktree and its FMUs are built there with
 its own build_fmus.py; both run on this venv's packages (PYTHONPATH puts each tree first).
 Prints a table; it is not a test.
@@ -46,6 +51,8 @@ def main(argv=None) -> int:
     p.add_argument("--base", default="95bd53c", help="the commit to compare with (default 95bd53c)")
     p.add_argument("--repeat", type=int, default=5, help="runs of each kind in each tree (default 5)")
     p.add_argument("--stop", type=float, default=400.0, help="simulated seconds (default 400)")
+    p.add_argument("--cases", type=int, default=0, help="also a campaign of this many study cases a tree "
+                                                        "and repetition, per case (default 0: not run)")
     args = p.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="compare_commits_"))
     base = work / "base"
@@ -63,10 +70,14 @@ def main(argv=None) -> int:
                     f"stop_time={args.stop!r}, record=None); assert r.completed, r.reason"],
         }
         times = {(kind, tree): [] for kind in kinds for tree in ("base", "this")}
-        for _ in range(args.repeat):
+        per_case = {"base": [], "this": []}
+        for round_ in range(args.repeat):
             for kind, cmd in kinds.items():
                 for label, tree in (("base", base), ("this", ROOT)):
                     times[(kind, label)].append(_timed(cmd, tree))
+            if args.cases:
+                for label, tree in (("base", base), ("this", ROOT)):
+                    per_case[label] += _case_walls(tree, args.cases, work / f"{label}-{round_}")
         print(f"scenario 3 for {args.stop:g} s, whole process, median of {args.repeat}, alternating; "
               f"base {args.base}, this checkout {_head()}")
         print()
@@ -75,9 +86,32 @@ def main(argv=None) -> int:
         for kind in kinds:
             b, t = statistics.median(times[(kind, "base")]), statistics.median(times[(kind, "this")])
             print(f"| {kind} | {b:.2f} | {t:.2f} | {b / t:.2f} |")
+        if args.cases:
+            b, t = statistics.median(per_case["base"]), statistics.median(per_case["this"])
+            print(f"| case (median of {len(per_case['this'])} study cases, in a campaign) | {b:.3f} | {t:.3f} | "
+                  f"{b / t:.2f} |")
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, capture_output=True)
     return 0
+
+
+def _case_walls(tree: Path, cases: int, out: Path) -> list[float]:
+    """The wall time of each of ``cases`` study cases in a campaign run in ``tree`` (1 worker)."""
+    import json
+
+    import pandas as pd
+    doc = json.loads((tree / "ssp" / "campaigns" / "uncertainty-smc-ca.json").read_text())
+    doc.update(name="bench-study-cases", system=str(tree / "ssp" / "scenario3.json"), keep_logs="none",
+               design={"type": "random", "samples": cases, "seed": 7})
+    out.mkdir(parents=True)
+    spec = out / "campaign-spec.json"
+    spec.write_text(json.dumps(doc))
+    r = subprocess.run([sys.executable, "-m", "orchestrator", "campaign", "run", str(spec), "-o", str(out / "run"),
+                        "--workers", "1"], cwd=tree, env=_env(tree), capture_output=True, text=True, timeout=3600)
+    if r.returncode != 0:
+        raise RuntimeError(f"the campaign in {tree} -> {r.returncode}: {r.stderr[-800:]}")
+    rows = pd.read_parquet(out / "run" / "results.parquet")
+    return [float(w) for w in rows["wall_s"]]
 
 
 def _head() -> str:

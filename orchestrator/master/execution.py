@@ -17,7 +17,7 @@ from .algorithm import ALGORITHMS, InputModifiers, plan, stepping_order
 from .manipulators import Manipulator, ScheduledEvents
 from .observers import ComponentView, Observable, Observer
 from .result import Result
-from .slave import FmiCallFailed, Slave, unpacked
+from .slave import FmiCallFailed, Slave, ValueBlocks, unpacked
 
 
 class StopRequested(RunFailed):
@@ -95,13 +95,15 @@ class Execution:
             for name, slave in self.slaves.items():
                 slave.read_only({c.start.variable for c in system.connections if c.start.component == name}
                                 | {s.split(".", 1)[1] for s in asked if s.split(".", 1)[0] == name})
+        self.blocks = ValueBlocks(list(self.slaves.values()))  # before plan(): it points at the arrays
         exposed = [ep for m in self.manipulators for ep in m.exposed()]
         steps = plan(system, self.slaves, exposed)
         order = stepping_order(system)
         self.algorithm = ALGORITHMS[system.algorithm](steps, order)
         self.inputs = InputModifiers(steps, self.algorithm.inputs_changed)
         return Observable(system, self.algorithm.name, order, system.steps,
-                          {name: ComponentView(slave) for name, slave in self.slaves.items()})
+                          {name: ComponentView(slave, self.blocks) for name, slave in self.slaves.items()},
+                          self.blocks)
 
     def _initialize(self) -> None:
         """Parameters and start values, initialization mode, outputs along the connections."""

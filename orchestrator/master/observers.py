@@ -20,19 +20,22 @@ from pathlib import Path
 import numpy as np
 
 from ..systems.model import System
-from .slave import VALUE_TYPES, Slave, Variable
+from .slave import VALUE_TYPES, Slave, ValueBlocks, Variable
 
 
 class ComponentView:
     """What an observer may see of one component."""
 
-    def __init__(self, slave: Slave):
+    def __init__(self, slave: Slave, blocks: ValueBlocks):
         self.name = slave.name
         self.fmu_path: Path = slave.fmu_path
         self.model_description = slave.md
         # The variables read every step, in the order of ``arrays``: Reals, Integers, Booleans.
         self.variables: list[Variable] = [v for t in VALUE_TYPES for v in slave.read_variables[t]]
         self.arrays = tuple(slave.values[t] for t in VALUE_TYPES)
+        # where each array starts in the run's blocks (Observable.blocks): Reals in .reals, the
+        # Integers and Booleans in .integers
+        self.offsets = tuple(blocks.offsets[(slave.name, t)] for t in VALUE_TYPES)
         self._slave = slave
 
     def parameters(self) -> dict[str, str]:
@@ -47,6 +50,7 @@ class Observable:
     order: list[str]
     steps: int
     components: dict[str, ComponentView]
+    blocks: ValueBlocks  # every component's arrays, contiguous: one copy takes a whole step
 
 
 class Observer:
@@ -69,17 +73,16 @@ class Observer:
         pass
 
 
-def _numpy_view(array):
-    """A float64-convertible numpy view of a ctypes array (None when empty)."""
-    return np.ctypeslib.as_array(array) if len(array) else None
-
-
 class Recorder(Observer):
-    """Keeps signals in memory: every step's values in one preallocated float64 block.
+    """Keeps signals in memory: every step's values in preallocated blocks.
 
     ``select``: None for every Real, Integer and Boolean input, output and local; else an
     iterable of ``component.variable`` names (``component.*``: all of one component's).
     ``every``: keep every k-th step (k = 0, every, 2 every, ...) and the last one.
+
+    Each step copies the run's value blocks whole (Observable.blocks: what the master reads, which
+    is what somebody asked for plus the connections), one numpy row for the Reals and one for the
+    Integers and Booleans if any is kept; the chosen columns are taken out at the end.
     """
 
     def __init__(self, select=None, every: int = 1):
@@ -89,8 +92,9 @@ class Recorder(Observer):
         self.names: list[str] = []
         self.units: dict[str, str | None] = {}
         self.causality: dict[str, str] = {}
-        self._copies: list = []  # (numpy view of a value array, indices in it or None, rows)
-        self._data = np.empty((0, 0))
+        self._columns: list[tuple[int, int]] = []  # per name: (block 0 Reals / 1 integers, column)
+        self._blocks = [np.empty((0, 0)), np.empty((0, 0), dtype=np.int32)]
+        self._copies: list = []  # (the kept rows, the run's block as numpy) per block kept
         self._time = np.empty(0)
         self._count = 0
         self._order = None  # the caller's order of the names, once started
@@ -110,24 +114,20 @@ class Recorder(Observer):
             if missing:
                 raise KeyError(f"cannot record {', '.join(missing)}: not an input, output or local "
                                f"Real, Integer or Boolean variable of the system")
-        row = 0
+        used = [False, False]  # whether anything of the Real block, the integer block is kept
         for name, view in run.components.items():
             offset = 0
-            for array in view.arrays:
+            for kind, array, start in zip((0, 1, 1), view.arrays, view.offsets):
                 vs = view.variables[offset:offset + len(array)]
                 offset += len(array)
-                picked = [i for i, v in enumerate(vs)
-                          if wanted is None or name in whole or f"{name}.{v.name}" in wanted]
-                if not picked:
-                    continue
-                for i in picked:
-                    full = f"{name}.{vs[i].name}"
-                    self.names.append(full)
-                    self.units[full] = vs[i].unit
-                    self.causality[full] = vs[i].causality
-                index = None if len(picked) == len(vs) else np.asarray(picked)
-                self._copies.append((_numpy_view(array), index, slice(row, row + len(picked))))
-                row += len(picked)
+                for i, v in enumerate(vs):
+                    full = f"{name}.{v.name}"
+                    if wanted is None or name in whole or full in wanted:
+                        self.names.append(full)
+                        self.units[full] = v.unit
+                        self.causality[full] = v.causality
+                        self._columns.append((kind, start + i))
+                        used[kind] = True
         if self.select is not None and not whole:  # the caller's order
             order = {n: i for i, n in enumerate(self.names)}
             self._order = [order[n] for n in self.select]
@@ -135,7 +135,10 @@ class Recorder(Observer):
             self._order = None
         self._last = run.steps
         kept = run.steps // self.every + 2  # k = 0, every, ... and the last
-        self._data = np.empty((row, kept))
+        sources = (np.ctypeslib.as_array(run.blocks.reals), np.ctypeslib.as_array(run.blocks.integers))
+        self._blocks = [np.empty((kept, len(src) if use else 0), dtype=src.dtype)
+                        for src, use in zip(sources, used)]
+        self._copies = [(block, src) for block, src, use in zip(self._blocks, sources, used) if use]
         self._time = np.empty(kept)
 
     def initialized(self, run: Observable) -> None:
@@ -145,9 +148,9 @@ class Recorder(Observer):
     def stepped(self, k: int, t: float) -> None:
         if k % self.every and k != self._last:
             return
-        data, i = self._data, self._count
-        for view, index, rows in self._copies:
-            data[rows, i] = view if index is None else view[index]
+        i = self._count
+        for block, source in self._copies:
+            block[i] = source
         self._time[i] = t
         self._count = i + 1
 
@@ -156,11 +159,14 @@ class Recorder(Observer):
         result.time = self._time[:n].copy()
         names = self.names if self._order is None else [self.names[i] for i in self._order]
         rows = range(len(self.names)) if self._order is None else self._order
-        result.signals = {name: self._data[r, :n].copy() for name, r in zip(names, rows)}
+        blocks = self._blocks
+        result.signals = {name: blocks[self._columns[r][0]][:n, self._columns[r][1]].astype(np.float64)
+                          for name, r in zip(names, rows)}
         result.units = {n: self.units[n] for n in names}
         result.causality = {n: self.causality[n] for n in names}
         result.parameters = self.parameters
-        self._data = np.empty((0, 0))
+        self._blocks = [np.empty((0, 0)), np.empty((0, 0), dtype=np.int32)]
+        self._copies = []
 
 
 def _typed(text: str):

@@ -9,6 +9,7 @@ table is missing, the public methods are used, slower but the same.
 """
 from __future__ import annotations
 
+import ctypes
 import tempfile
 import shutil
 import atexit
@@ -143,6 +144,16 @@ class Slave:
             self.values[t] = (ctype * len(vs))()
         self.real_index = {v.name: i for i, v in enumerate(self.read_variables["Real"])}
 
+    def place(self, blocks: "ValueBlocks") -> None:
+        """Make the value arrays views into ``blocks`` (their values are kept)."""
+        for t, block in (("Real", blocks.reals), ("Integer", blocks.integers), ("Boolean", blocks.integers)):
+            old = self.values[t]
+            offset = blocks.take(block, len(old))
+            view = (type(old)._type_ * len(old)).from_buffer(block, offset * ctypes.sizeof(block._type_))
+            view[:] = old[:]
+            self.values[t] = view
+            blocks.offsets[(self.name, t)] = offset
+
     def reads(self) -> list[Read]:
         return [Read(self._get[t], self.refs[t], len(self.values[t]), self.values[t], f"fmi2Get{t}")
                 for t in VALUE_TYPES if len(self.values[t])]
@@ -221,6 +232,29 @@ class Slave:
                 self.call("terminate")
         finally:
             self.fmu.freeInstance()
+
+
+class ValueBlocks:
+    """Every component's values read each step, in two contiguous blocks: Reals (float64), and
+    Integers and Booleans (int32). Each Slave's arrays are views into them (Slave.place), so an
+    observer copies a whole step in one operation (the Recorder: a numpy row)."""
+
+    def __init__(self, slaves: list[Slave]):
+        n_real = sum(len(s.values["Real"]) for s in slaves)
+        n_int = sum(len(s.values["Integer"]) + len(s.values["Boolean"]) for s in slaves)
+        self.reals = (fmi2Real * max(n_real, 1))()
+        self.integers = (fmi2Integer * max(n_int, 1))()
+        self.sizes = {id(self.reals): n_real, id(self.integers): n_int}
+        self._used = {id(self.reals): 0, id(self.integers): 0}
+        self.offsets: dict[tuple[str, str], int] = {}  # (component, type) -> first element in its block
+        for slave in slaves:
+            slave.place(self)
+
+    def take(self, block, n: int) -> int:
+        """The offset of the next ``n`` elements of ``block``."""
+        at = self._used[id(block)]
+        self._used[id(block)] = at + n
+        return at
 
 
 def _status_of(public):

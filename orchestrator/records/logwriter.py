@@ -9,7 +9,8 @@ closed it, or the master died) finishes the file properly. Chunks are flushed to
 
 Frames: one kind byte, a little-endian uint32 length, the payload.
   S  set-up (JSON): file, flush interval, channels with their variables and selection
-  V  values: steps of (int64 log time, then per channel its doubles, int32s and int32 booleans)
+  V  values: steps of (int64 log time, the run's Reals as doubles, its Integers and Booleans as
+     int32); each channel says where its values start in either ("offsets")
   L  a /log record (JSON)      M  a metadata record (JSON)      A  an attachment (JSON)
 """
 from __future__ import annotations
@@ -91,24 +92,20 @@ class LogFile:
         w = self.writer
         log_schema = w.register_schema("foxglove.Log", "jsonschema", json.dumps(FOXGLOVE_LOG_SCHEMA).encode())
         self.log_channel = w.register_channel("/log", "json", log_schema)
-        self.channels = []   # (channel id or None, encoder, offset, count) per component in value order
-        fmt = "<q"
+        n_real, n_int = setup["reals"], setup["integers"]
+        self.step = struct.Struct(f"<q{n_real}d{n_int}i")
+        # (channel id, encoder, its Reals' slice, its Integers' and Booleans' slice in a step's
+        # record) of the channels that are logged
+        self._logged = []
         for ch in setup["channels"]:
             enc = ChannelEncoder(ch["topic"], ch["variables"], ch["selected"])
+            if not enc.variables:
+                continue
+            schema_id = w.register_schema(ch["schema"], "jsonschema", enc.schema(ch["title"]))
+            channel_id = w.register_channel(ch["topic"], "json", schema_id, metadata=ch["metadata"])
             nr, ni, nb = enc.counts
-            fmt += f"{nr}d{ni}i{nb}i"
-            channel_id = None
-            if enc.variables:
-                schema_id = w.register_schema(ch["schema"], "jsonschema", enc.schema(ch["title"]))
-                channel_id = w.register_channel(ch["topic"], "json", schema_id, metadata=ch["metadata"])
-            self.channels.append((channel_id, enc, nr + ni + nb))
-        self.step = struct.Struct(fmt)
-        # (channel id, encoder, count, offset in the step's record) of the channels that are logged
-        self._logged, offset = [], 1
-        for channel_id, enc, n in self.channels:
-            if channel_id is not None:
-                self._logged.append((channel_id, enc, n, offset))
-            offset += n
+            real, integer = 1 + ch["offsets"][0], 1 + n_real + ch["offsets"][1]
+            self._logged.append((channel_id, enc, slice(real, real + nr), slice(integer, integer + ni + nb)))
         self.messages = 0
         self.busy = 0.0  # seconds spent encoding and writing messages
         self._sequence = 0
@@ -119,8 +116,8 @@ class LogFile:
         count = 0
         for record in self.step.iter_unpack(payload):
             stamp = record[0]
-            for channel_id, enc, n, offset in logged:
-                add(channel_id, stamp, enc.encode(record[offset:offset + n]), stamp)
+            for channel_id, enc, reals, integers in logged:
+                add(channel_id, stamp, enc.encode(record[reals] + record[integers]), stamp)
             count += 1
         self.messages += count * len(logged)
         now = time.monotonic()

@@ -17,6 +17,7 @@ valid file from the rest.
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import struct
@@ -150,12 +151,16 @@ class McapLogger(Observer):
             if selected is None or selected:
                 self.channels_per_step += 1
             channels.append({"topic": f"/{name}", "title": name, "schema": f"cosim.{name}", "variables": variables,
-                             "selected": selected,
+                             "selected": selected, "offsets": [view.offsets[0], view.offsets[1]],
                              "metadata": {"fmu": str(view.fmu_path), "guid": view.model_description.guid}})
-            self._arrays += list(view.arrays)
+        # a step is the run's two value blocks, whole (Observable.blocks): two appends, not one per array
+        blocks = run.blocks
+        n_real, n_int = blocks.sizes[id(blocks.reals)], blocks.sizes[id(blocks.integers)]
+        self._arrays = [memoryview(block).cast("B")[:n * ctypes.sizeof(block._type_)]
+                        for block, n in ((blocks.reals, n_real), (blocks.integers, n_int)) if n]
         self._last = run.steps
         self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
-                               "channels": channels})
+                               "reals": n_real, "integers": n_int, "channels": channels})
         self.started_ = True
         self._metadata("run", {
             "system": str(system.path), "system_sha256": system.sha256, "name": system.name,
@@ -227,7 +232,7 @@ class McapLogger(Observer):
                 self._send_values()
             else:  # the run failed before it started (e.g. at instantiation): a log of its messages
                 self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
-                                       "channels": []})
+                                       "reals": 0, "integers": 0, "channels": []})
                 self.started_ = True
                 for payload in self._pending_logs:
                     self._send(b"L", payload)
