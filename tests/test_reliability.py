@@ -63,7 +63,8 @@ def test_a_log_of_ours_is_replaced_and_the_replacement_announced(tmp_path, capsy
 
 
 def test_a_second_run_to_the_same_log_is_refused_while_the_first_writes_it(tmp_path):
-    system, out = system_file(tmp_path, experiment__stop=60.0), tmp_path / "run.mcap"
+    # long enough (60,000 steps) that the first still writes when the second starts
+    system, out = system_file(tmp_path, experiment__stop=600.0), tmp_path / "run.mcap"
     first = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(system), "-o", str(out), "-q"],
                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
@@ -74,7 +75,7 @@ def test_a_second_run_to_the_same_log_is_refused_while_the_first_writes_it(tmp_p
     first.communicate(timeout=120)
     assert first.returncode == 0
     assert second.returncode == 2 and "another run is writing this log" in second.stderr
-    assert info(out)["end_s"] == pytest.approx(60.0)  # the first run's log, whole
+    assert info(out)["end_s"] == pytest.approx(600.0)  # the first run's log, whole
 
 
 def test_the_default_log_name_is_reduced_to_a_safe_file_name_in_runs(tmp_path):

@@ -109,3 +109,20 @@ def test_the_cached_prototypes_are_the_ones_fmpy_derives():
         g = cached._functions[name]
         assert (g.argnames, g.argtypes, g.restype) == (f.argnames, f.argtypes, f.restype), name
         assert ctypes.cast(g, ctypes.c_void_p).value == ctypes.cast(f, ctypes.c_void_p).value, name
+
+
+def test_an_algorithm_of_ones_own_keeps_its_own_step(monkeypatch):
+    from orchestrator.master import algorithm
+    from orchestrator.master.execution import Execution
+
+    calls = []
+
+    class Counted(algorithm.GaussSeidel):  # a subclass: its step, not stepper.c's
+        def step(self, t, h):
+            calls.append(t)
+            super().step(t, h)
+
+    monkeypatch.setitem(algorithm.ALGORITHMS, "gauss-seidel", Counted)
+    system = orchestrator.check(orchestrator.load(SCENARIO3).with_experiment(stop=0.5))
+    result = Execution(system).run()
+    assert result.completed and len(calls) == 50

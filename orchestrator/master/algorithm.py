@@ -143,17 +143,20 @@ class InputModifiers:
 
 
 class Algorithm:
-    """Steps the components in ``order``; ``step`` is the C loop (stepper.py) where it is
-    available and every FMI function is a loaded C function, else the Python one below."""
+    """Steps the components in ``order``. A class that declares ``c_loop`` (stepper.c's mode: 0
+    Gauss-Seidel, 1 Jacobi) in its own body steps in C (stepper.py) where that is available and
+    every FMI function is a loaded C function; else, and for any other algorithm (a subclass
+    included), its Python ``step``."""
     name = ""
 
     def __init__(self, steps: dict[str, ComponentStep], order: list[str]):
         self.sequence = [steps[n] for n in order]
         self.native = None
-        lib = stepper.library()
+        mode = type(self).__dict__.get("c_loop")
+        lib = stepper.library() if mode is not None else None
         if lib is not None and all(stepper.is_c_function(f) for c in self.sequence
                                    for f in (c.set_real, c.do_step, *(r.function for r in c.reads))):
-            self.native = stepper.NativeSteps(lib, self.sequence, jacobi=self.name == "jacobi")
+            self.native = stepper.NativeSteps(lib, self.sequence, jacobi=mode == 1)
             self.step = self.native.step
 
     def inputs_changed(self) -> None:
@@ -173,6 +176,7 @@ class Algorithm:
 
 class GaussSeidel(Algorithm):
     name = "gauss-seidel"
+    c_loop = 0  # stepper.c makes the calls below, in this order
 
     def step(self, t: float, h: float) -> None:
         for c in self.sequence:
@@ -183,6 +187,7 @@ class GaussSeidel(Algorithm):
 
 class Jacobi(Algorithm):
     name = "jacobi"
+    c_loop = 1
 
     def step(self, t: float, h: float) -> None:
         sequence = self.sequence
