@@ -120,16 +120,50 @@ def memory(path: Path, workers: int, out: Path) -> dict:
     return marks
 
 
+def short_cases(tmp: Path, cases: int, stop: float, repeat: int) -> int:
+    """Short cases, where what is not the loop weighs most: the 2-vs-1 ratio of whole campaigns
+    (cluster start included, client and scheduler on the same cores), and a case's own parts."""
+    import statistics
+    path = campaign_file(tmp, cases, stop=stop)
+    walls = {1: [], 2: []}
+    rows = None
+    for r in range(repeat):
+        for workers in (1, 2):
+            got = with_campaign(path, workers, tmp / f"short-{workers}-{r}")
+            walls[workers].append(got["wall_s"])
+            if workers == 1:
+                rows = got["rows"]
+    one, two = statistics.median(walls[1]), statistics.median(walls[2])
+    loop = float(rows["loop_s"].median())
+    rest = float((rows["wall_s"] - rows["loop_s"]).median())
+    print(f"{cases} cases of scenario 3 for {stop:g} s ({round(stop / 0.01)} steps each), {os.cpu_count()} cores, "
+          f"median of {repeat} campaigns each, alternating")
+    print()
+    print("| | value |")
+    print("| --- | ---: |")
+    print(f"| campaign, 1 worker (s) | {one:.2f} |")
+    print(f"| campaign, 2 workers (s) | {two:.2f} |")
+    print(f"| 2 workers / 1 worker, throughput (target >= 1.7) | {one / two:.2f} |")
+    print(f"| a case on 1 worker: its loop (ms, median) | {loop * 1e3:.1f} |")
+    print(f"| a case on 1 worker: the rest in the worker (ms, median) | {rest * 1e3:.1f} |")
+    return 0
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cases", type=int, default=200)
     p.add_argument("--memory-cases", type=int, default=2000)
     p.add_argument("--json", type=Path)
     p.add_argument("--only-campaigns", action="store_true", help="(1), (2) and the shipping cost only")
+    p.add_argument("--short", type=float, metavar="STOP", help="only short cases: --cases cases of STOP simulated "
+                   "seconds, 1 worker and 2 alternating --repeat times (the median), and the per-case overhead")
+    p.add_argument("--repeat", type=int, default=3, help="with --short (default 3)")
     args = p.parse_args()
     import build_fmus
     build_fmus.build(ROOT / "fmus", quiet=True)
     tmp = Path(tempfile.mkdtemp())
+    if args.short:
+        return short_cases(tmp, args.cases, args.short, args.repeat)
     path = campaign_file(tmp, args.cases)
     print(f"{args.cases} cases of scenario 3 (80 s, 8000 steps each), metrics only, no logs; {os.cpu_count()} cores",
           flush=True)
