@@ -14,7 +14,7 @@ typedef int (*GetFn)(void *component, const unsigned vr[], size_t n, void *value
 enum { MAX_READS = 3, WARNING = 1 };
 
 /* One component's part of a step; mirrored by stepper.Part (ctypes). */
-typedef struct {
+typedef struct Part_ {
     void *component;
     SetRealFn set_real;
     DoStepFn do_step;
@@ -29,11 +29,17 @@ typedef struct {
     size_t read_counts[MAX_READS];
 } Part;
 
-/* What failed: the part's index and the call (0 fmi2SetReal, 1 fmi2DoStep, 2 + r the r-th read). */
+/* One step's arguments and, if it failed, what failed: the part's index and the call (0
+ * fmi2SetReal, 1 fmi2DoStep, 2 + r the r-th read). One pointer from Python: each ctypes argument
+ * costs a conversion, and six of them cost as much as a small FMU's step. */
 typedef struct {
-    size_t part;
-    int call;
-} Failure;
+    const struct Part_ *parts;
+    size_t n;
+    int jacobi;
+    double t, h;
+    size_t failed_part;
+    int failed_call;
+} Step;
 
 static int feed(const Part *p)
 {
@@ -58,19 +64,22 @@ static int read_outputs(const Part *p, int *call)
     do {                                \
         int s_ = (status);              \
         if (s_ > WARNING) {             \
-            failure->part = (index);    \
-            failure->call = (which);    \
+            step->failed_part = (index); \
+            step->failed_call = (which); \
             return s_;                  \
         }                               \
     } while (0)
 
 /* Gauss-Seidel (jacobi == 0): each part fed, stepped and read in turn. Jacobi: all fed, all
- * stepped, all read. 0, or the failed call's status (> fmi2Warning) with *failure set. */
+ * stepped, all read. 0, or the failed call's status (> fmi2Warning) with failed_* set. */
 __attribute__((visibility("default")))
-int orchestrator_step(const Part *parts, size_t n, int jacobi, double t, double h, Failure *failure)
+int orchestrator_step(Step *step)
 {
+    const Part *parts = step->parts;
+    size_t n = step->n;
+    double t = step->t, h = step->h;
     int call = 0;
-    if (!jacobi) {
+    if (!step->jacobi) {
         for (size_t i = 0; i < n; i++) {
             CHECK(feed(&parts[i]), i, 0);
             CHECK(parts[i].do_step(parts[i].component, t, h, 1), i, 1);

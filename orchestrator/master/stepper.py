@@ -48,8 +48,11 @@ class Part(ctypes.Structure):
                 ("read_counts", ctypes.c_size_t * MAX_READS)]
 
 
-class Failure(ctypes.Structure):
-    _fields_ = [("part", ctypes.c_size_t), ("call", ctypes.c_int)]
+class Step(ctypes.Structure):
+    """stepper.c's Step: a step's arguments, and what failed."""
+    _fields_ = [("parts", ctypes.c_void_p), ("n", ctypes.c_size_t), ("jacobi", ctypes.c_int),
+                ("t", ctypes.c_double), ("h", ctypes.c_double),
+                ("failed_part", ctypes.c_size_t), ("failed_call", ctypes.c_int)]
 
 
 def cache_folder() -> Path:
@@ -92,11 +95,8 @@ def library():
                 break
         except OSError:
             continue
-    if lib is not None:
-        fn = lib.orchestrator_step
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-                       ctypes.c_void_p]
-        fn.restype = ctypes.c_int
+    if lib is not None:  # called with one byref(Step), no argtypes: nothing to convert
+        lib.orchestrator_step.restype = ctypes.c_int
     _library.append(lib)
     return lib
 
@@ -117,9 +117,8 @@ class NativeSteps:
     def __init__(self, lib, sequence: list, jacobi: bool):
         self.sequence = sequence
         self._fn = lib.orchestrator_step
-        self._jacobi = 1 if jacobi else 0
         self._parts = (Part * len(sequence))()
-        self._failure = Failure()
+        self._step = Step(parts=ctypes.addressof(self._parts), n=len(sequence), jacobi=1 if jacobi else 0)
         self._keep: list = []  # the ctypes objects the parts point into
         self._cells: list = []  # per part: its sources and the fixed values' cells
         for part, c in zip(self._parts, sequence):
@@ -142,8 +141,7 @@ class NativeSteps:
                 part.read_counts[r] = read.count
             self._keep += [sources, fixed]
         self.refresh()
-        self._args = (ctypes.byref(self._parts), len(sequence), self._jacobi)
-        self._where = ctypes.byref(self._failure)
+        self._pointer = ctypes.byref(self._step)
 
     def refresh(self) -> None:
         """Point each input at its source: its connection's, or its fixed cell if an input
@@ -157,10 +155,12 @@ class NativeSteps:
                 sources[j] = ctypes.addressof(fixed) + j * size
 
     def step(self, t: float, h: float) -> None:
-        parts, n, jacobi = self._args
-        status = self._fn(parts, n, jacobi, t, h, self._where)
+        s = self._step
+        s.t = t
+        s.h = h
+        status = self._fn(self._pointer)
         if status:
-            c = self.sequence[self._failure.part]
-            call = self._failure.call
+            c = self.sequence[s.failed_part]
+            call = s.failed_call
             name = "fmi2SetReal" if call == 0 else "fmi2DoStep" if call == 1 else c.reads[call - 2].fmi_name
             raise FmiCallFailed(c.name, name, status, t)
