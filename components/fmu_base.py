@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import sys
 from math import isfinite
+from operator import itemgetter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -182,6 +183,17 @@ def _fmi_variable(spec: Var):
     return {bool: Boolean, int: Integer, str: String}[spec.kind](spec.name, **kw)
 
 
+def values_of(names: tuple[str, ...]):
+    """A function of an instance's __dict__ giving the values of ``names`` as a tuple, in C
+    (operator.itemgetter; a list comprehension costs a Python frame at every step)."""
+    if not names:
+        return lambda d: ()
+    if len(names) == 1:
+        name = names[0]
+        return lambda d: (d[name],)
+    return itemgetter(*names)
+
+
 FMI2_OK, FMI2_ERROR = 0, 3
 STATUS_VARIABLE = "fmi_status"  # value reference 0 in every FMU here; the status shim reads it
 
@@ -228,6 +240,7 @@ class AuvSlave(Fmi2Slave):
         # and local in the native layer's order once it asked for fmi_value_layout
         self._step_results = self._real_results
         self._shimmed_store = False
+        self._input_values, self._result_values = values_of(self._inputs), values_of(self._step_results)
 
     # --- what each FMU provides -------------------------------------------------------------
     def make_model(self):
@@ -266,7 +279,7 @@ class AuvSlave(Fmi2Slave):
         if self.model is None:
             return self.refuse("doStep without a successful exitInitializationMode")
         d = self.__dict__
-        if not isfinite(sum([d[n] for n in self._inputs])):  # one test for all; then which one
+        if not isfinite(sum(self._input_values(d))):  # one test for all; then which one
             for name in self._inputs:
                 value = d[name]
                 if not isfinite(value):
@@ -276,7 +289,7 @@ class AuvSlave(Fmi2Slave):
             return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
         self.step(current_time, step_size)
         names = self._step_results
-        results = [d[n] for n in names]
+        results = self._result_values(d)
         # one test for all of them (a sum of huge finite values may overflow: then look at each)
         if isfinite(sum(results)) or all(isfinite(v) for v in results):
             self._last_good = results
@@ -304,6 +317,7 @@ class AuvSlave(Fmi2Slave):
                         and v.causality in (Fmi2Causality.output, Fmi2Causality.local))
         # From now on a step returns these values, in this order, to the layer (no look-ups there)
         self._step_results = tuple(names[vr] for vr in changed)
+        self._result_values = values_of(self._step_results)
         self._last_good = [getattr(self, n) for n in self._step_results]
         self._shimmed_store = True
         return tuple(names), bytes(kinds), changed

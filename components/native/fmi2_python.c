@@ -396,16 +396,17 @@ static fmi2Status push(Instance *inst, int after_step)
     return fmi2OK;
 }
 
-/* A step's values as the slave returned them (a list in the order of after_step): no look-ups. */
+/* A step's values as the slave returned them (a tuple or list in the order of after_step): no
+ * look-ups. */
 static fmi2Status push_list(Instance *inst, PyObject *values)
 {
-    if (PyList_GET_SIZE(values) != inst->n_after_step) {
-        host_log(inst, fmi2Error, "logStatusError", "do_step returned a list of the wrong length");
+    if (PySequence_Fast_GET_SIZE(values) != inst->n_after_step) {
+        host_log(inst, fmi2Error, "logStatusError", "do_step returned values of the wrong number");
         return fmi2Error;
     }
     for (Py_ssize_t k = 0; k < inst->n_after_step; k++) {
         Py_ssize_t vr = inst->after_step[k];
-        if (store_value(inst, vr, PyList_GET_ITEM(values, k)) < 0) {
+        if (store_value(inst, vr, PySequence_Fast_GET_ITEM(values, k)) < 0) {
             char what[320];
             snprintf(what, sizeof what, "reading the value of '%s'", PyUnicode_AsUTF8(inst->names[vr]));
             log_exception(inst, what);
@@ -634,7 +635,8 @@ static fmi2Status call2(Instance *inst, PyObject *name, const char *what, PyObje
         *result = r;
     else
         Py_DECREF(r);
-    fmi2Status pushed = after_step && PyList_CheckExact(r) ? push_list(inst, r) : push(inst, after_step);
+    fmi2Status pushed = after_step && (PyTuple_CheckExact(r) || PyList_CheckExact(r)) ? push_list(inst, r)
+                                                                                      : push(inst, after_step);
     if (pushed != fmi2OK && result) {
         Py_DECREF(r);
         *result = NULL;
