@@ -5,9 +5,9 @@
 
 Default: scenario 3 through the public API (no log), profiled with cProfile (every Python function
 of the FMUs' models and of the master, sorted by their own time), then per FMU, in one process,
-the cost of one doStep through FMI (fmpy's ctypes function, as the master's C loop calls it) against
-the same step of the slave object called from Python, and against a ctypes call that does nothing
-(fmi2GetRealStatus): what the FMI layer adds to each step.
+the cost of one doStep through FMI (fmpy's ctypes function) against the same step of the slave
+object called from Python, and against a ctypes call that does nothing (fmi2GetRealStatus): what
+the FMI layer adds to each step (a difference of three timings: on a noisy machine, a rough one).
 
 --instructions: the instructions a step costs (valgrind's callgrind, the difference of a 1 s and a
 3 s run, divided by the 200 extra steps), for this tree or each --tree given: a figure the noise
@@ -83,6 +83,7 @@ def fmi_layer() -> list[tuple[str, float, float, float]]:
         fmu.terminate()
         fmu.freeInstance()
         slave = getattr(models, name)(instance_name=component, resources=str(ROOT), visible=False)
+        slave.fmi_value_layout()  # as the native layer does: the step then returns its values
         slave.enter_initialization_mode()
         slave.exit_initialization_mode()
         python = _best(slave.do_step, 0.0, 0.01)
