@@ -174,7 +174,8 @@ def test_a_worker_that_dies_in_a_case_costs_a_retry_and_after_repeated_deaths_th
 
 
 def test_resume_after_the_campaign_process_is_killed_runs_only_what_is_missing(tmp_path):
-    path = write_campaign(tmp_path, factors={"U": {"values": [0.3, 0.4, 0.5, 0.6, 0.7]},
+    # cases long enough (100 s, about 0.7 s each) that the campaign still runs when its first rows land
+    path = write_campaign(tmp_path, stop_time=100.0, factors={"U": {"values": [0.3, 0.4, 0.5, 0.6, 0.7]},
                                              "turn_deg": {"low": 10, "high": 40}},
                           set={"plant.U0": "U", "reference.heading_table_deg": "0 {turn_deg}"},
                           design={"type": "grid", "levels": 8})  # 40 cases
@@ -300,7 +301,8 @@ def test_campaign_settling_needs_the_hold_and_the_ripple_kind_measures_a_steady_
 
 
 def test_ctrl_c_stops_the_campaign_cleanly_with_the_rows_so_far_on_disk(tmp_path):
-    path = write_campaign(tmp_path, stop_time=20.0, factors={"U": {"values": [0.3, 0.4, 0.5, 0.6, 0.7]},
+    # cases long enough (200 s, about 1.5 s each) that the campaign is still running at Ctrl-C
+    path = write_campaign(tmp_path, stop_time=200.0, factors={"U": {"values": [0.3, 0.4, 0.5, 0.6, 0.7]},
                                              "turn_deg": {"low": 10, "high": 40}},
                           set={"plant.U0": "U", "reference.heading_table_deg": "0 {turn_deg}"},
                           design={"type": "grid", "levels": 8})
