@@ -307,9 +307,12 @@ def test_ctrl_c_stops_the_campaign_cleanly_with_the_rows_so_far_on_disk(tmp_path
                           set={"plant.U0": "U", "reference.heading_table_deg": "0 {turn_deg}"},
                           design={"type": "grid", "levels": 8})
     out = tmp_path / "out"
+    # SIGINT as a terminal's foreground job has it: a test runner started in the background (a
+    # shell without job control) hands its children SIGINT ignored, and Python then never raises
+    # KeyboardInterrupt
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "campaign", "run", str(path), "-o", str(out),
                              "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not list((out / "parts").glob("*.parquet")) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.05)
