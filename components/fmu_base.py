@@ -318,8 +318,7 @@ class AuvSlave(Fmi2Slave):
         # From now on a step returns these values, in this order, to the layer (no look-ups there)
         self._step_results = tuple(names[vr] for vr in changed)
         self._result_values = values_of(self._step_results)
-        self._last_good = [getattr(self, n) for n in self._step_results]
-        self._shimmed_store = True
+        self._shimmed_store = True  # (exitInitializationMode takes the first last-good values)
         return tuple(names), bytes(kinds), changed
 
     # pythonfmu calls a getter closure per variable; a master reads every variable each step, so

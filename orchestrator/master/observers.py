@@ -80,9 +80,9 @@ class Recorder(Observer):
     iterable of ``component.variable`` names (``component.*``: all of one component's).
     ``every``: keep every k-th step (k = 0, every, 2 every, ...) and the last one.
 
-    Each step copies the run's value blocks whole (Observable.blocks: what the master reads, which
-    is what somebody asked for plus the connections), one numpy row for the Reals and one for the
-    Integers and Booleans if any is kept; the chosen columns are taken out at the end.
+    Each step takes the kept values from the run's value blocks (Observable.blocks): a whole block
+    in one row copy, a part of it with one ``np.take``; Reals as float64, Integers and Booleans as
+    int32, both given as float64 signals at the end.
     """
 
     def __init__(self, select=None, every: int = 1):
@@ -94,7 +94,7 @@ class Recorder(Observer):
         self.causality: dict[str, str] = {}
         self._columns: list[tuple[int, int]] = []  # per name: (block 0 Reals / 1 integers, column)
         self._blocks = [np.empty((0, 0)), np.empty((0, 0), dtype=np.int32)]
-        self._copies: list = []  # (the kept rows, the run's block as numpy) per block kept
+        self._copies: list = []  # (kept rows, the run's block as numpy, its columns or None: all)
         self._time = np.empty(0)
         self._count = 0
         self._order = None  # the caller's order of the names, once started
@@ -114,7 +114,7 @@ class Recorder(Observer):
             if missing:
                 raise KeyError(f"cannot record {', '.join(missing)}: not an input, output or local "
                                f"Real, Integer or Boolean variable of the system")
-        used = [False, False]  # whether anything of the Real block, the integer block is kept
+        chosen: list[list[int]] = [[], []]  # per block (Reals, integers): the columns kept, in name order
         for name, view in run.components.items():
             offset = 0
             for kind, array, start in zip((0, 1, 1), view.arrays, view.offsets):
@@ -126,8 +126,8 @@ class Recorder(Observer):
                         self.names.append(full)
                         self.units[full] = v.unit
                         self.causality[full] = v.causality
-                        self._columns.append((kind, start + i))
-                        used[kind] = True
+                        self._columns.append((kind, len(chosen[kind])))
+                        chosen[kind].append(start + i)
         if self.select is not None and not whole:  # the caller's order
             order = {n: i for i, n in enumerate(self.names)}
             self._order = [order[n] for n in self.select]
@@ -135,10 +135,15 @@ class Recorder(Observer):
             self._order = None
         self._last = run.steps
         kept = run.steps // self.every + 2  # k = 0, every, ... and the last
-        sources = (np.ctypeslib.as_array(run.blocks.reals), np.ctypeslib.as_array(run.blocks.integers))
-        self._blocks = [np.empty((kept, len(src) if use else 0), dtype=src.dtype)
-                        for src, use in zip(sources, used)]
-        self._copies = [(block, src) for block, src, use in zip(self._blocks, sources, used) if use]
+        # A block of which half or more is kept is stored whole (one row copy a step); of a smaller
+        # part only the kept columns (one np.take), so memory stays within twice what is kept.
+        sources = run.blocks.numpy()
+        full = [2 * len(cols) >= len(src) for src, cols in zip(sources, chosen)]
+        self._columns = [(kind, chosen[kind][at] if full[kind] else at) for kind, at in self._columns]
+        self._blocks = [np.empty((kept, len(src) if f else len(cols)), dtype=src.dtype)
+                        for src, cols, f in zip(sources, chosen, full)]
+        self._copies = [(block, src, None if f else np.asarray(cols))
+                        for block, src, cols, f in zip(self._blocks, sources, chosen, full) if cols]
         self._time = np.empty(kept)
 
     def initialized(self, run: Observable) -> None:
@@ -149,8 +154,11 @@ class Recorder(Observer):
         if k % self.every and k != self._last:
             return
         i = self._count
-        for block, source in self._copies:
-            block[i] = source
+        for block, source, columns in self._copies:
+            if columns is None:
+                block[i] = source
+            else:
+                np.take(source, columns, out=block[i], mode="clip")  # valid indices; no buffering
         self._time[i] = t
         self._count = i + 1
 

@@ -16,6 +16,7 @@ import atexit
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
@@ -144,16 +145,6 @@ class Slave:
             self.values[t] = (ctype * len(vs))()
         self.real_index = {v.name: i for i, v in enumerate(self.read_variables["Real"])}
 
-    def place(self, blocks: "ValueBlocks") -> None:
-        """Make the value arrays views into ``blocks`` (their values are kept)."""
-        for t, block in (("Real", blocks.reals), ("Integer", blocks.integers), ("Boolean", blocks.integers)):
-            old = self.values[t]
-            offset = blocks.take(block, len(old))
-            view = (type(old)._type_ * len(old)).from_buffer(block, offset * ctypes.sizeof(block._type_))
-            view[:] = old[:]
-            self.values[t] = view
-            blocks.offsets[(self.name, t)] = offset
-
     def reads(self) -> list[Read]:
         return [Read(self._get[t], self.refs[t], len(self.values[t]), self.values[t], f"fmi2Get{t}")
                 for t in VALUE_TYPES if len(self.values[t])]
@@ -236,25 +227,33 @@ class Slave:
 
 class ValueBlocks:
     """Every component's values read each step, in two contiguous blocks: Reals (float64), and
-    Integers and Booleans (int32). Each Slave's arrays are views into them (Slave.place), so an
-    observer copies a whole step in one operation (the Recorder: a numpy row)."""
+    Integers and Booleans (int32). Each Slave's value arrays become views into them (their values
+    kept), so an observer copies a whole step in one operation (the Recorder: a numpy row)."""
 
     def __init__(self, slaves: list[Slave]):
-        n_real = sum(len(s.values["Real"]) for s in slaves)
-        n_int = sum(len(s.values["Integer"]) + len(s.values["Boolean"]) for s in slaves)
-        self.reals = (fmi2Real * max(n_real, 1))()
-        self.integers = (fmi2Integer * max(n_int, 1))()
-        self.sizes = {id(self.reals): n_real, id(self.integers): n_int}
-        self._used = {id(self.reals): 0, id(self.integers): 0}
-        self.offsets: dict[tuple[str, str], int] = {}  # (component, type) -> first element in its block
+        kinds = {"Real": 0, "Integer": 1, "Boolean": 1}
+        sizes = [0, 0]
         for slave in slaves:
-            slave.place(self)
+            for t, kind in kinds.items():
+                sizes[kind] += len(slave.values[t])
+        self.n_reals, self.n_integers = sizes
+        self.reals = (fmi2Real * max(self.n_reals, 1))()  # never empty: ctypes and numpy views want one
+        self.integers = (fmi2Integer * max(self.n_integers, 1))()
+        self.offsets: dict[tuple[str, str], int] = {}  # (component, type) -> first element in its block
+        used = [0, 0]
+        for slave in slaves:
+            for t, kind in kinds.items():
+                block, old = (self.reals, self.integers)[kind], slave.values[t]
+                view = (block._type_ * len(old)).from_buffer(block, used[kind] * ctypes.sizeof(block._type_))
+                view[:] = old[:]
+                slave.values[t] = view
+                self.offsets[(slave.name, t)] = used[kind]
+                used[kind] += len(old)
 
-    def take(self, block, n: int) -> int:
-        """The offset of the next ``n`` elements of ``block``."""
-        at = self._used[id(block)]
-        self._used[id(block)] = at + n
-        return at
+    def numpy(self):
+        """The two blocks as numpy arrays of their exact sizes (views, not copies)."""
+        return (np.ctypeslib.as_array(self.reals)[:self.n_reals],
+                np.ctypeslib.as_array(self.integers)[:self.n_integers])
 
 
 def _status_of(public):

@@ -119,8 +119,7 @@ class NativeSteps:
         self._fn = lib.orchestrator_step
         self._parts = (Part * len(sequence))()
         self._step = Step(parts=ctypes.addressof(self._parts), n=len(sequence), jacobi=1 if jacobi else 0)
-        self._keep: list = []  # the ctypes objects the parts point into
-        self._cells: list = []  # per part: its sources and the fixed values' cells
+        self._cells: list = []  # per part: its sources and the fixed values' cells (kept alive here)
         for part, c in zip(self._parts, sequence):
             part.component = c.component
             part.set_real, part.do_step = _address(c.set_real), _address(c.do_step)
@@ -139,7 +138,6 @@ class NativeSteps:
                 part.read_refs[r] = _address(read.refs)
                 part.read_values[r] = _address(read.values)
                 part.read_counts[r] = read.count
-            self._keep += [sources, fixed]
         self.refresh()
         self._pointer = ctypes.byref(self._step)
 

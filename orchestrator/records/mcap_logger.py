@@ -17,7 +17,6 @@ valid file from the rest.
 """
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import json
 import struct
@@ -155,9 +154,8 @@ class McapLogger(Observer):
                              "metadata": {"fmu": str(view.fmu_path), "guid": view.model_description.guid}})
         # a step is the run's two value blocks, whole (Observable.blocks): two appends, not one per array
         blocks = run.blocks
-        n_real, n_int = blocks.sizes[id(blocks.reals)], blocks.sizes[id(blocks.integers)]
-        self._arrays = [memoryview(block).cast("B")[:n * ctypes.sizeof(block._type_)]
-                        for block, n in ((blocks.reals, n_real), (blocks.integers, n_int)) if n]
+        n_real, n_int = blocks.n_reals, blocks.n_integers
+        self._arrays = [memoryview(block).cast("B") for block in blocks.numpy() if len(block)]
         self._last = run.steps
         self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
                                "reals": n_real, "integers": n_int, "channels": channels})
