@@ -120,32 +120,83 @@ def memory(path: Path, workers: int, out: Path) -> dict:
     return marks
 
 
+def stolen_s() -> float:
+    """CPU time the hypervisor has taken from this machine since boot, all CPUs (the steal column of
+    /proc/stat); NaN where there is none to read. On a shared virtual machine the second core is
+    often given only in part: what a ratio of 2 workers to 1 can be depends on it."""
+    try:
+        return int(Path("/proc/stat").read_text().split("\n", 1)[0].split()[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def _plain_chunk(job) -> float:
+    """Cases of a campaign run one after the other in this process, with orchestrator.simulate and no
+    Dask; the seconds they took (after one warm-up case: imports and the first instantiation)."""
+    path, indices = job
+    from orchestrator import campaigns
+    from orchestrator.api import simulate
+    from orchestrator.campaigns.metrics import signals
+    c = campaigns.load(path)
+    record = signals(c.metrics)
+    simulate(c.system.with_parameters(c.cases[0].parameters), record=record)
+    t = time.perf_counter()
+    for i in indices:
+        simulate(c.system.with_parameters(c.cases[i].parameters), record=record)
+    return time.perf_counter() - t
+
+
+def plain_processes(path: Path, cases: int, processes: int) -> float:
+    """The machine's own ceiling: the same cases split over ``processes`` plain processes (no
+    scheduler, no client), the slowest one's time."""
+    chunks = [(path, list(range(k, cases, processes))) for k in range(processes)]
+    with ProcessPoolExecutor(max_workers=processes) as pool:
+        return max(pool.map(_plain_chunk, chunks))
+
+
 def short_cases(tmp: Path, cases: int, stop: float, repeat: int) -> int:
     """Short cases, where what is not the loop weighs most: the 2-vs-1 ratio of whole campaigns
-    (cluster start included, client and scheduler on the same cores), and a case's own parts."""
+    (cluster start included, client and scheduler on the same cores), beside the same cases in plain
+    processes and the CPU time the hypervisor took meanwhile, and a case's own parts."""
     import statistics
     path = campaign_file(tmp, cases, stop=stop)
     walls = {1: [], 2: []}
+    stolen = {1: [], 2: []}
+    plain = {1: [], 2: []}
     rows = None
     for r in range(repeat):
         for workers in (1, 2):
+            before = stolen_s()
             got = with_campaign(path, workers, tmp / f"short-{workers}-{r}")
             walls[workers].append(got["wall_s"])
+            stolen[workers].append((stolen_s() - before) / (2 * got["wall_s"]))  # share of 2 cores' time
             if workers == 1:
                 rows = got["rows"]
-    one, two = statistics.median(walls[1]), statistics.median(walls[2])
+        for processes in (1, 2):
+            plain[processes].append(plain_processes(path, cases, processes))
+    med = {w: statistics.median(v) for w, v in walls.items()}
+    best = {w: min(v) for w, v in walls.items()}
     loop = float(rows["loop_s"].median())
     rest = float((rows["wall_s"] - rows["loop_s"]).median())
+    ceiling = statistics.median(a / b for a, b in zip(plain[1], plain[2]))
     print(f"{cases} cases of scenario 3 for {stop:g} s ({round(stop / 0.01)} steps each), {os.cpu_count()} cores, "
-          f"median of {repeat} campaigns each, alternating")
+          f"{repeat} campaigns each, alternating (median; best: the run the machine disturbed least)")
     print()
-    print("| | value |")
-    print("| --- | ---: |")
-    print(f"| campaign, 1 worker (s) | {one:.2f} |")
-    print(f"| campaign, 2 workers (s) | {two:.2f} |")
-    print(f"| 2 workers / 1 worker, throughput (target >= 1.7) | {one / two:.2f} |")
-    print(f"| a case on 1 worker: its loop (ms, median) | {loop * 1e3:.1f} |")
-    print(f"| a case on 1 worker: the rest in the worker (ms, median) | {rest * 1e3:.1f} |")
+    print("| | median | best |")
+    print("| --- | ---: | ---: |")
+    print(f"| campaign, 1 worker (s) | {med[1]:.2f} | {best[1]:.2f} |")
+    print(f"| campaign, 2 workers (s) | {med[2]:.2f} | {best[2]:.2f} |")
+    print(f"| 2 workers / 1 worker, throughput (target >= 1.7) | {med[1] / med[2]:.2f} | {best[1] / best[2]:.2f} |")
+    print(f"| CPU taken by the hypervisor during the 2-worker campaigns (share of 2 cores) | "
+          f"{statistics.median(stolen[2]):.0%} | {min(stolen[2]):.0%} |")
+    print(f"| the same cases in plain processes, no Dask: 2 / 1 (the machine's ceiling now) | {ceiling:.2f} | "
+          f"{max(a / b for a, b in zip(plain[1], plain[2])):.2f} |")
+    print(f"| a case on 1 worker: its loop (ms, median) | {loop * 1e3:.1f} | |")
+    print(f"| a case on 1 worker: the rest in the worker (ms, median) | {rest * 1e3:.1f} | |")
+    print("\nper repetition, 1 worker / 2 workers (s), CPU stolen in the 2-worker run, plain 2 / 1:")
+    for r in range(repeat):
+        print(f"  {walls[1][r]:.2f} / {walls[2][r]:.2f} = {walls[1][r] / walls[2][r]:.2f}, stolen {stolen[2][r]:.0%}, "
+              f"plain {plain[1][r] / plain[2][r]:.2f}")
     return 0
 
 

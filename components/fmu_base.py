@@ -13,6 +13,7 @@ import math
 import sys
 from math import isfinite
 from operator import itemgetter
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -195,11 +196,69 @@ def values_of(names: tuple[str, ...]):
 
 
 FMI2_OK, FMI2_ERROR = 0, 3
+CODE_ORIGIN = f"{__package__}:{Path(__file__).resolve().parent}"  # what an instance reports it runs
 STATUS_VARIABLE = "fmi_status"  # value reference 0 in every FMU here; the status shim reads it
 
 
 class FmuRefusal(RuntimeError):
     """Raised to make the FMI call fail after the reason has been logged (no status shim)."""
+
+
+def _unbound(*args):
+    raise RuntimeError("an AuvSlave reads and writes its variables as attributes (AuvSlave.get_real and "
+                       "the others); its pythonfmu variables carry no getter or setter")
+
+
+@dataclass(frozen=True)
+class _VariableTable:
+    """What every instance of one AuvSlave class shares: its pythonfmu variables (value reference
+    -> variable, made once per class), each variable's attribute per type, the start values, and
+    the names the checks read. Per instance, pythonfmu's register_variable makes two closures a
+    variable that hold the instance: 180 variables and a reference cycle each per case of a
+    campaign, left to the cyclic garbage collector."""
+    vars: OrderedDict
+    attributes: dict      # kind -> {value reference: attribute}
+    starts: dict          # attribute -> start value
+    inputs: tuple         # the Real inputs, checked before a step
+    real_results: tuple   # the Real outputs and locals, checked after it
+    real_parameters: tuple
+    layout: tuple         # fmi_value_layout's answer
+
+
+def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple]:
+    names, kinds = [], bytearray()
+    for vr in range(len(table)):
+        v = table[vr]
+        kinds += b"R" if isinstance(v, Real) else b"I" if isinstance(v, Integer) else \
+            b"B" if isinstance(v, Boolean) else b"-"
+        names.append(v.local_name)
+    changed = tuple(vr for vr, v in table.items() if kinds[vr:vr + 1] != b"-"
+                    and v.causality in (Fmi2Causality.output, Fmi2Causality.local))
+    return tuple(names), bytes(kinds), changed
+
+
+def _variable_table(cls) -> _VariableTable:
+    status = Integer(STATUS_VARIABLE, causality=Fmi2Causality.local, variability=Fmi2Variability.discrete,
+                     initial=Fmi2Initial.exact, description="FMI status of this instance: 0 ok, 3 error "
+                                                            "(a parameter or an input was refused)")
+    origin = String("code_origin", causality=Fmi2Causality.local, variability=Fmi2Variability.fixed,
+                    initial=Fmi2Initial.calculated, description="Package and folder of the code this instance runs")
+    variables = [status, *(_fmi_variable(spec) for spec in cls.VARIABLES), origin]
+    table = OrderedDict()
+    for vr, var in enumerate(variables):  # as Fmi2Slave.register_variable numbers them
+        var.value_reference = vr
+        var.getter = var.setter = _unbound
+        table[vr] = var
+    specs = cls.VARIABLES
+    return _VariableTable(
+        vars=table,
+        attributes={kind: {vr: v.local_name for vr, v in table.items() if isinstance(v, kind)}
+                    for kind in (Real, Integer, Boolean, String)},
+        starts={STATUS_VARIABLE: FMI2_OK, **{spec.name: spec.start for spec in specs}},
+        inputs=tuple(s.name for s in specs if s.causality == INPUT and s.kind is float),
+        real_results=tuple(s.name for s in specs if s.causality in (OUTPUT, LOCAL) and s.kind is float),
+        real_parameters=tuple(s.name for s in specs if s.causality == PARAMETER and s.kind is float),
+        layout=_value_layout(table))
 
 
 class AuvSlave(Fmi2Slave):
@@ -213,34 +272,26 @@ class AuvSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        cls = type(self)
+        table = cls.__dict__.get("_table")  # this class's own, not a base class's
+        if table is None:
+            table = cls._table = _variable_table(cls)
+        self.vars = table.vars  # shared: nothing changes a variable after the class made it
+        self.__dict__.update(table.starts)
         self.model = None
-        self.fmi_status = FMI2_OK
         self._shimmed = has_native_layer(kwargs.get("resources"))
-        self.register_variable(Integer(STATUS_VARIABLE, causality=Fmi2Causality.local,
-                                       variability=Fmi2Variability.discrete, initial=Fmi2Initial.exact,
-                                       description="FMI status of this instance: 0 ok, 3 error "
-                                                   "(a parameter or an input was refused)"))
-        self.code_origin = f"{__package__}:{Path(__file__).resolve().parent}"
-        for spec in self.VARIABLES:
-            setattr(self, spec.name, spec.start)
-            self.register_variable(_fmi_variable(spec))
-        self.register_variable(String("code_origin", causality=Fmi2Causality.local,
-                                      variability=Fmi2Variability.fixed,
-                                      initial=Fmi2Initial.calculated,
-                                      description="Package and folder of the code this instance runs"))
-        # value reference -> attribute, per type: the fast path of get_real/set_real below
-        self._attributes = {kind: {vr: v.name for vr, v in self.vars.items() if isinstance(v, kind)}
-                            for kind in (Real, Integer)}
-        self._inputs = tuple(s.name for s in self.VARIABLES if s.causality == INPUT and s.kind is float)
-        self._real_results = tuple(s.name for s in self.VARIABLES
-                                   if s.causality in (OUTPUT, LOCAL) and s.kind is float)
-        self._real_parameters = tuple(s.name for s in self.VARIABLES
-                                      if s.causality == PARAMETER and s.kind is float)
+        self.code_origin = CODE_ORIGIN
+        self._attributes, self._layout = table.attributes, table.layout
+        self._inputs, self._real_parameters = table.inputs, table.real_parameters
         # what a step changes, checked after it: the Reals (pythonfmu's binary), or every output
         # and local in the native layer's order once it asked for fmi_value_layout
-        self._step_results = self._real_results
+        self._step_results = table.real_results
         self._shimmed_store = False
         self._input_values, self._result_values = values_of(self._inputs), values_of(self._step_results)
+
+    def register_variable(self, var, nested: bool = True):
+        raise TypeError(f"{type(self).__name__}: declare variable {var.name!r} in VARIABLES (the variables "
+                        f"of an AuvSlave are made once per class)")
 
     # --- what each FMU provides -------------------------------------------------------------
     def make_model(self):
@@ -306,24 +357,16 @@ class AuvSlave(Fmi2Slave):
         reference its attribute and kind (b"R", b"I", b"B"; b"-" for a String, which stays a
         call), and the value references a step may change (outputs and locals). With it the
         host's fmi2Get*/fmi2Set* are C alone; the attributes stay the model's values."""
-        names, kinds = [], bytearray()
-        for vr in range(len(self.vars)):
-            v = self.vars[vr]
-            kind = b"R" if isinstance(v, Real) else b"I" if isinstance(v, Integer) else \
-                b"B" if isinstance(v, Boolean) else b"-"
-            names.append(v.local_name)
-            kinds += kind
-        changed = tuple(vr for vr, v in self.vars.items() if kinds[vr:vr + 1] != b"-"
-                        and v.causality in (Fmi2Causality.output, Fmi2Causality.local))
+        names, kinds, changed = self._layout
         # From now on a step returns these values, in this order, to the layer (no look-ups there)
         self._step_results = tuple(names[vr] for vr in changed)
         self._result_values = values_of(self._step_results)
         self._shimmed_store = True  # (exitInitializationMode takes the first last-good values)
-        return tuple(names), bytes(kinds), changed
+        return self._layout
 
-    # pythonfmu calls a getter closure per variable; a master reads every variable each step, so
-    # these read and write the attributes directly. A reference of another type falls back to
-    # pythonfmu, which raises the TypeError it always did.
+    # The variables are plain attributes, read and written by name per type; a reference of
+    # another type or none falls back to pythonfmu, which raises the TypeError (or KeyError) it
+    # always did, before it would touch a variable's getter.
     def get_real(self, vrs):
         d, names = self.__dict__, self._attributes[Real]
         try:
@@ -332,19 +375,48 @@ class AuvSlave(Fmi2Slave):
             return super().get_real(vrs)
 
     def set_real(self, vrs, values):
-        d, names = self.__dict__, self._attributes[Real]
-        try:
-            for vr, value in zip(vrs, values):
-                d[names[vr]] = value
-        except KeyError:
-            super().set_real(vrs, values)
+        self._set(Real, vrs, values, super().set_real)
 
     def get_integer(self, vrs):
-        d, names = self.__dict__, self._attributes[Integer]
+        return self._get(Integer, int, vrs, super().get_integer)
+
+    def set_integer(self, vrs, values):
+        self._set(Integer, vrs, values, super().set_integer)
+
+    def get_boolean(self, vrs):
+        return self._get(Boolean, bool, vrs, super().get_boolean)
+
+    def set_boolean(self, vrs, values):
+        self._set(Boolean, vrs, values, super().set_boolean)
+
+    def get_string(self, vrs):
+        return self._get(String, str, vrs, super().get_string)
+
+    def set_string(self, vrs, values):
+        self._set(String, vrs, values, super().set_string)
+
+    def _get(self, kind, cast, vrs, refuse):
+        d, names = self.__dict__, self._attributes[kind]
         try:
-            return [int(d[names[vr]]) for vr in vrs]
+            return [cast(d[names[vr]]) for vr in vrs]
         except KeyError:
-            return super().get_integer(vrs)
+            return refuse(vrs)
+
+    def _set(self, kind, vrs, values, refuse):
+        d, names = self.__dict__, self._attributes[kind]
+        vrs, values = list(vrs), list(values)
+        try:
+            attributes = [names[vr] for vr in vrs]  # all checked before any is written
+        except KeyError:
+            return refuse(vrs, values)
+        d.update(zip(attributes, values))
+
+    def _get_fmu_state(self):
+        d = self.__dict__
+        return {v.name: d[v.local_name] for v in self.vars.values()}
+
+    def _set_fmu_state(self, state):
+        self.__dict__.update(state)
 
     # --- modelDescription -------------------------------------------------------------------
     def to_xml(self, model_options=None) -> Element:

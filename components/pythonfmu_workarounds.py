@@ -28,6 +28,7 @@
 """
 from __future__ import annotations
 
+import functools
 import shutil
 import subprocess
 import sys
@@ -72,6 +73,7 @@ RUNTIME_FILE = "python-runtime.txt"
 PACKAGES = ("numpy", "piqp")  # what the models import beyond the standard library
 
 
+@functools.lru_cache(maxsize=256)  # an unpacked FMU's binaries do not change under its instances
 def has_native_layer(resources: str | None) -> bool:
     """True when the FMU runs on this project's native layer (linux64), which reports a refusal
     (``fmi_status`` set, no exception) as fmi2Error. Without it (pythonfmu's own binary, win64),

@@ -92,7 +92,7 @@ def test_a_failing_step_is_named_by_component_call_and_time(loop, monkeypatch):
     assert result.steps == 300
 
 
-def test_the_cached_prototypes_are_the_ones_fmpy_derives():
+def test_a_kept_library_has_the_functions_fmpy_derives_and_outlives_its_instances():
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -101,14 +101,25 @@ def test_the_cached_prototypes_are_the_ones_fmpy_derives():
     md = read_model_description(str(path))
     kw = dict(guid=md.guid, unzipDirectory=unpacked(path), modelIdentifier=md.coSimulation.modelIdentifier)
     fmpy_own = FMU2Slave(**kw)
-    FMU2SlaveCached(**kw)             # the first instance derives them (if none did before)
-    cached = FMU2SlaveCached(**kw)    # a later one takes them from the cache
-    assert FMU2SlaveCached._prototypes
+    first = FMU2SlaveCached(**kw)     # the first instance keeps the library (if none did before)
+    cached = FMU2SlaveCached(**kw)    # a later one takes it, and its functions, ready
+    assert cached.dll is first.dll and FMU2SlaveCached._libraries[first.dll._name][0] is first.dll
     assert set(cached._functions) == set(fmpy_own._functions)
     for name, f in fmpy_own._functions.items():
         g = cached._functions[name]
         assert (g.argnames, g.argtypes, g.restype) == (f.argnames, f.argtypes, f.restype), name
         assert ctypes.cast(g, ctypes.c_void_p).value == ctypes.cast(f, ctypes.c_void_p).value, name
+    # an instance freed leaves the library loaded for the next: made, stepped and freed in turn
+    for fmu in (first, cached, FMU2SlaveCached(**kw)):
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+        speed = [v.valueReference for v in md.modelVariables if v.name == "U"]
+        assert fmu.getReal(speed) == [pytest.approx(0.4, abs=0.01)]
+        fmu.terminate()
+        fmu.freeInstance()
 
 
 def test_an_algorithm_of_ones_own_keeps_its_own_step(monkeypatch):

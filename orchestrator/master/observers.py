@@ -38,9 +38,10 @@ class ComponentView:
         self.offsets = tuple(blocks.offsets[(slave.name, t)] for t in VALUE_TYPES)
         self._slave = slave
 
-    def parameters(self) -> dict[str, str]:
-        """Every parameter's value as the FMU reports it (after initialization), as text."""
-        return self._slave.parameter_values()
+    def parameters(self, typed: bool = False) -> dict:
+        """Every parameter's value as the FMU reports it (after initialization), as text; ``typed``:
+        a number as a float, a Boolean as a bool, other text as it is."""
+        return self._slave.parameter_values(typed)
 
 
 @dataclass
@@ -147,8 +148,8 @@ class Recorder(Observer):
         self._time = np.empty(kept)
 
     def initialized(self, run: Observable) -> None:
-        self.parameters = {f"{name}.{k}": _typed(v) for name, view in run.components.items()
-                           for k, v in view.parameters().items()}
+        self.parameters = {f"{name}.{k}": v for name, view in run.components.items()
+                           for k, v in view.parameters(typed=True).items()}
 
     def stepped(self, k: int, t: float) -> None:
         if k % self.every and k != self._last:
@@ -175,14 +176,6 @@ class Recorder(Observer):
         result.parameters = self.parameters
         self._blocks = [np.empty((0, 0)), np.empty((0, 0), dtype=np.int32)]
         self._copies = []
-
-
-def _typed(text: str):
-    """A parameter's text as a number where it is one."""
-    try:
-        return float(text)
-    except ValueError:
-        return {"True": True, "False": False}.get(text, text)
 
 
 class Progress(Observer):

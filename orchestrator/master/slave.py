@@ -13,11 +13,13 @@ import ctypes
 import tempfile
 import shutil
 import atexit
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from fmpy import calloc, free
+from fmpy import freeLibrary as _free_library
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
@@ -59,32 +61,49 @@ class Read:
     fmi_name: str
 
 
-class FMU2SlaveCached(FMU2Slave):
-    """fmpy's FMU2Slave with its FMI functions' prototypes derived once per process.
+_variables: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
-    fmpy derives each function's argument and result types from its Python method's signature
-    (``inspect.signature``) at every instantiation: about 4 ms per FMU, measured, a quarter of a
-    short campaign case. They are the same for every instance, so the first instance's are kept
-    and later instances only look the functions up in their library. Any surprise (another fmpy)
-    falls back to fmpy's own loading. (The name must start with "FMU2": fmpy picks the FMI
-    version's function prefix by the class's name.)
+
+def variables_of(md) -> dict[str, Variable]:
+    """The variables of a model description by name, made once per description (a system's
+    checked descriptions serve all its runs; nothing changes them)."""
+    found = _variables.get(md)
+    if found is None:
+        found = _variables[md] = {v.name: Variable(v.name, v.type, v.valueReference, v.causality, v.unit,
+                                                   v.description or "") for v in md.modelVariables}
+    return found
+
+
+class FMU2SlaveCached(FMU2Slave):
+    """fmpy's FMU2Slave with each FMU library loaded once per process, its FMI functions ready.
+
+    fmpy loads the library anew for every instance (a new ctypes CDLL, whose 35 functions are
+    looked up and given their argument and result types from the Python methods' signatures, about
+    4 ms an FMU, a quarter of a short campaign case) and unloads it at freeInstance. Here the first
+    instance of a library keeps it and its functions, ready, for the process; a later instance of
+    the same library takes them (fmpy's own load is undone at once: dlclose, so the loader's count
+    stays at one). A library unpacked once per file version (``unpacked``) is so loaded once, as
+    pythonfmu's is anyway (never unloaded); FMI 2.0 FMUs are made to be instantiated many times in
+    one process. Any surprise (another fmpy) falls back to fmpy's own loading. (The name must
+    start with "FMU2": fmpy picks the FMI version's function prefix by the class's name.)
     """
-    _prototypes: dict = {}
+    _libraries: dict = {}   # library path -> (CDLL, {FMI function name: its ready function})
 
     def _loadFunctions(self) -> None:
-        prototypes = FMU2SlaveCached._prototypes
-        if prototypes:
-            try:
-                for name, (argnames, argtypes, restype) in prototypes.items():
-                    f = getattr(self.dll, name)
-                    f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
-                    self._functions[name] = f
-                return
-            except Exception:
-                self._functions.clear()
+        path = getattr(self.dll, "_name", None)
+        kept = FMU2SlaveCached._libraries.get(path)
+        if kept is not None:
+            fresh, (self.dll, functions) = self.dll, kept
+            _free_library(fresh._handle)  # the loader's count back to the kept load's one
+            self._functions.update(functions)
+            return
         super()._loadFunctions()
-        if not prototypes:
-            prototypes.update({name: (f.argnames, f.argtypes, f.restype) for name, f in self._functions.items()})
+        if path is not None:
+            FMU2SlaveCached._libraries[path] = (self.dll, dict(self._functions))
+
+    def freeLibrary(self) -> None:
+        if FMU2SlaveCached._libraries.get(getattr(self.dll, "_name", None), (None,))[0] is not self.dll:
+            super().freeLibrary()  # not a kept library: fmpy's unload
 
 
 class Slave:
@@ -95,8 +114,7 @@ class Slave:
         self.fmu_path = fmu
         self.md = md
         self._log = log  # log(component, fmi_status, text): the execution adds the time
-        self.variables = {v.name: Variable(v.name, v.type, v.valueReference, v.causality, v.unit,
-                                           v.description or "") for v in md.modelVariables}
+        self.variables = variables_of(md)
         self.read_all()
         self.input_refs = self.input_values = None
         self.n_inputs = 0
@@ -194,9 +212,10 @@ class Slave:
             return bool(value)
         return value.decode() if isinstance(value, bytes) else value
 
-    def parameter_values(self) -> dict[str, str]:
-        """Every parameter as the FMU reports it after initialization, as text (one fmi2Get* call
-        per type, in the model description's order)."""
+    def parameter_values(self, typed: bool = False) -> dict:
+        """Every parameter as the FMU reports it after initialization (one fmi2Get* call per type,
+        in the model description's order), as text; ``typed``: what that text reads as (``as_value``),
+        without making the text."""
         chosen = [v for v in self.variables.values() if v.causality in ("parameter", "calculatedParameter")]
         values = {}
         for kind, types in (("Real", ("Real",)), ("Integer", ("Integer", "Enumeration")), ("Boolean", ("Boolean",)),
@@ -208,9 +227,13 @@ class Slave:
                 got = getattr(self.fmu, f"get{kind}")([v.vr for v in of_kind])
             except FMICallException as err:
                 raise FmiCallFailed(self.name, err.function, err.status, 0.0) from None
-            for v, value in zip(of_kind, got):
-                values[v.name] = (value.decode() if isinstance(value, bytes) else value) if kind == "String" \
-                    else repr(bool(value)) if kind == "Boolean" else repr(value)
+            if kind == "String":
+                texts = [value.decode() if isinstance(value, bytes) else value for value in got]
+                values.update(zip((v.name for v in of_kind), map(as_value, texts) if typed else texts))
+            elif kind == "Boolean":
+                values.update((v.name, bool(value) if typed else repr(bool(value))) for v, value in zip(of_kind, got))
+            else:  # a number's repr reads back as the same float
+                values.update(zip((v.name for v in of_kind), map(float if typed else repr, got)))
         return {v.name: values[v.name] for v in chosen}
 
     # --- tear-down --------------------------------------------------------------------------
@@ -254,6 +277,14 @@ class ValueBlocks:
         """The two blocks as numpy arrays of their exact sizes (views, not copies)."""
         return (np.ctypeslib.as_array(self.reals)[:self.n_reals],
                 np.ctypeslib.as_array(self.integers)[:self.n_integers])
+
+
+def as_value(text: str):
+    """A parameter's text as a number where it is one, True or False, or else the text."""
+    try:
+        return float(text)
+    except ValueError:
+        return {"True": True, "False": False}.get(text, text)
 
 
 def _status_of(public):
