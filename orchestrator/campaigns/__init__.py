@@ -15,6 +15,16 @@ on Dask (docs/campaigns.md).
 """
 from .report import report, status
 from .runner import CampaignError, read_rows, run
-from .spec import Campaign, Case, load
+
+_SPEC = ("load", "Campaign", "Case")  # imported when first asked for: a worker, which runs cases
+# (runner.run_case) and reads no campaign file, is spared the schema checker's import (jsonschema)
+
+
+def __getattr__(name: str):
+    if name in _SPEC:
+        from . import spec
+        return getattr(spec, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["load", "run", "status", "report", "read_rows", "Campaign", "Case", "CampaignError"]

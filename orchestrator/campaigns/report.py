@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 from .runner import CAMPAIGN_JSON, STATUSES, read_record, read_rows
-from .spec import RESERVED_COLUMNS as RESERVED
 
 
 def load_dir(out_dir: Path):
@@ -32,6 +31,7 @@ def columns(record: dict, rows) -> tuple[list[str], list[str]]:
     """(factor columns, metric columns) of the rows."""
     doc = record["campaign"]
     factors, targets = list(doc["factors"]), set(doc.get("set", {}))
+    from .spec import RESERVED_COLUMNS as RESERVED  # (spec's schema checking: the client's, not a worker's)
     return factors, [c for c in rows.columns if c not in RESERVED and c not in factors and c not in targets]
 
 

@@ -23,6 +23,7 @@ retry the case on another worker, and after ``retries`` deaths the case is ``cra
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -73,7 +74,7 @@ def _system(payload: dict):
 
 def worker_versions() -> dict:
     """What a case's results depend on, in this process (compared with the client's at start)."""
-    v = versions()
+    v = versions(RESULT_PACKAGES)
     return {"auv-heading-cosim": v["auv-heading-cosim"], "python": ".".join(v["python"].split(".")[:2]),
             "fmpy": v["fmpy"], "numpy": v["numpy"], "piqp": v["piqp"]}
 
@@ -125,11 +126,16 @@ class CampaignError(Exception):
     """The campaign cannot start (exit 2): the message says why and what to do."""
 
 
-def versions() -> dict:
+RESULT_PACKAGES = ("auv-heading-cosim", "fmpy", "numpy", "piqp")  # what a worker must have as the client has
+RECORDED_PACKAGES = ("auv-heading-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "piqp", "mcap", "dask",
+                     "distributed", "pandas", "pyarrow")  # what campaign.json records
+
+
+@functools.lru_cache(maxsize=4)  # importlib.metadata reads each package's files: 6 ms a package
+def versions(packages: tuple[str, ...] = RECORDED_PACKAGES) -> dict:
     from importlib.metadata import PackageNotFoundError, version
     out = {"python": platform.python_version()}
-    for pkg in ("auv-heading-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "piqp", "mcap", "dask",
-                "distributed", "pandas", "pyarrow"):
+    for pkg in packages:
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:

@@ -11,8 +11,6 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import jsonschema
-
 from ..errors import Problems
 from .model import Component, Connection, Endpoint, Event, System
 
@@ -105,6 +103,7 @@ def load(path: str | Path) -> System:
         from .ssp import load_ssp  # SSP 1.0 archives and descriptions
         return load_ssp(path)
     doc, text = read_json(path, problems)
+    import jsonschema  # here: a campaign's worker is handed systems, never files, and skips its 90 ms
     validator = jsonschema.Draft202012Validator(schema())
     for err in sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path)):
         problems.error(json_path(err.absolute_path), _schema_message(err))
@@ -112,7 +111,7 @@ def load(path: str | Path) -> System:
     return from_document(doc, path, text)
 
 
-def _schema_message(err: jsonschema.ValidationError) -> str:
+def _schema_message(err: "jsonschema.ValidationError") -> str:
     if err.validator == "additionalProperties":
         allowed = sorted(err.schema.get("properties", {}))
         return f"{err.message}; valid keys: {', '.join(allowed)}"
