@@ -9,8 +9,8 @@ the cost of one doStep through FMI (fmpy's ctypes function) against the same ste
 object called from Python, and against a ctypes call that does nothing (fmi2GetRealStatus): what
 the FMI layer adds to each step (a difference of three timings: on a noisy machine, a rough one).
 
---instructions: the instructions a step costs (valgrind's callgrind, the difference of a 1 s and a
-3 s run, divided by the 200 extra steps), for this tree or each --tree given: a figure the noise
+--instructions: the instructions a step costs (valgrind's callgrind, the difference of a 1 s and an
+11 s run, divided by the 1000 extra steps, with a fixed hash seed), for this tree or each --tree given: a figure the noise
 of a shared machine does not move, for comparing two versions of the code. About a minute a tree.
 Prints tables; it is not a test.
 """
@@ -20,6 +20,7 @@ import argparse
 import cProfile
 import ctypes
 import io
+import os
 import pstats
 import re
 import shutil
@@ -97,13 +98,16 @@ def instructions(tree: Path) -> int:
         code = (f"import sys; sys.path.insert(0, {str(tree)!r})\nimport orchestrator\n"
                 f"r = orchestrator.simulate({str(tree / 'ssp' / 'scenario3.json')!r}, stop_time={stop}, record=None)\n"
                 f"assert r.completed, r.reason")
+        # a fixed hash seed: with a random one, dict layouts and so the set-up's count vary by
+        # tens of millions of instructions from run to run, more than the steps' difference
         r = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, "-c", code],
-                           capture_output=True, text=True, cwd=tree, timeout=3600)
+                           capture_output=True, text=True, cwd=tree, timeout=3600,
+                           env={**os.environ, "PYTHONHASHSEED": "0"})
         found = re.search(r"Collected : (\d+)", r.stderr)
         if r.returncode != 0 or not found:
             raise SystemExit(f"callgrind failed in {tree}: {r.stderr[-800:]}")
         return int(found.group(1))
-    return round((count(3.0) - count(1.0)) / 200)
+    return round((count(11.0) - count(1.0)) / 1000)
 
 
 def main(argv=None) -> int:

@@ -225,7 +225,7 @@ class _VariableTable:
     layout: tuple         # fmi_value_layout's answer
 
 
-def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple]:
+def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple, tuple]:
     names, kinds = [], bytearray()
     for vr in range(len(table)):
         v = table[vr]
@@ -234,7 +234,8 @@ def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple]:
         names.append(v.local_name)
     changed = tuple(vr for vr, v in table.items() if kinds[vr:vr + 1] != b"-"
                     and v.causality in (Fmi2Causality.output, Fmi2Causality.local))
-    return tuple(names), bytes(kinds), changed
+    checked = tuple(vr for vr, v in table.items() if kinds[vr:vr + 1] == b"R" and v.causality == Fmi2Causality.input)
+    return tuple(names), bytes(kinds), changed, checked
 
 
 def _variable_table(cls) -> _VariableTable:
@@ -345,19 +346,37 @@ class AuvSlave(Fmi2Slave):
         if isfinite(sum(results)) or all(isfinite(v) for v in results):
             self._last_good = results
             return results if self._shimmed_store else True  # the values, for the native layer's store
-        bad = next(n for n, v in zip(names, results) if not isfinite(v))
+        return self.diverged(current_time, next(i for i, v in enumerate(results) if not isfinite(v)), self._last_good)
+
+    # The native layer makes do_step's tests itself, on its doubles (fmi2_python.c, checked_step):
+    # the inputs and the step size before step_values, the values it returns after, and a value
+    # that is not finite it hands to diverged. The messages stay here, in one place.
+    def step_values(self, current_time: float, step_size: float):
+        """do_step without its tests: the step, and the values the layer's store takes."""
+        if self.model is None:
+            return self.do_step(current_time, step_size)
+        self.step(current_time, step_size)
+        return self._result_values(self.__dict__)
+
+    def diverged(self, current_time: float, index: int, last_good) -> bool:
+        """Refuse the step that made the value ``index`` of the step's values not finite; the host
+        keeps reading ``last_good``, the values before it."""
+        d, names = self.__dict__, self._step_results
+        bad = names[index]
         value = d[bad]
-        d.update(zip(names, self._last_good))  # the host keeps reading the last good values
+        self._last_good = last_good
+        d.update(zip(names, last_good))
         return self.refuse(f"the step from t = {current_time:g} s made '{bad}' = {value!r}: the model "
                            f"diverged (check its parameters); the step was not taken")
 
     # --- values ---------------------------------------------------------------------------
-    def fmi_value_layout(self) -> tuple[tuple, bytes, tuple]:
+    def fmi_value_layout(self) -> tuple[tuple, bytes, tuple, tuple]:
         """For the native layer's value store (components/native/fmi2_python.c): per value
         reference its attribute and kind (b"R", b"I", b"B"; b"-" for a String, which stays a
-        call), and the value references a step may change (outputs and locals). With it the
+        call), the value references a step may change (outputs and locals), and the Real inputs
+        a step needs finite (the layer tests them, and then calls step_values). With it the
         host's fmi2Get*/fmi2Set* are C alone; the attributes stay the model's values."""
-        names, kinds, changed = self._layout
+        names, kinds, changed, _ = self._layout
         # From now on a step returns these values, in this order, to the layer (no look-ups there)
         self._step_results = tuple(names[vr] for vr in changed)
         self._result_values = values_of(self._step_results)

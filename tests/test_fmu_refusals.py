@@ -92,6 +92,45 @@ def test_non_finite_input_is_refused_by_dostep_and_outputs_stay_finite(name, var
     fmu.fmu.freeInstance()
 
 
+def real_outputs_and_locals(fmu):
+    return {v.name: fmu.get(v.name) for v in fmu.md.modelVariables
+            if v.causality in ("output", "local") and v.type == "Real"}
+
+
+def test_a_step_that_diverges_is_refused_and_the_host_keeps_reading_the_last_good_values():
+    """A commanded speed of 1e200 m/s is a finite input, but the step overflows (b_rudder = N_uud
+    U^2): the step is refused naming a variable that is not finite, and every value the host
+    reads is still the one after the last good step, step after step."""
+    fmu = FmuUnderTest(fmu_path("Plant")).initialize()
+    fmu.step(0.01, delta_cmd=0.1)
+    good = real_outputs_and_locals(fmu)
+    assert good["delta"] > 0.0 and all(math.isfinite(v) for v in good.values())
+    fmu.set(U_cmd=1e200)
+    for attempt in range(2):
+        with pytest.raises(FMICallException) as err:
+            fmu.fmu.doStep(currentCommunicationPoint=fmu.t, communicationStepSize=0.01)
+        assert err.value.status == FMI2_ERROR
+        assert real_outputs_and_locals(fmu) == good
+    refusals = [t for s, t in fmu.messages if s == FMI2_ERROR and "the model diverged" in t]
+    assert len(refusals) == 2 and "the step was not taken" in refusals[0], fmu.messages
+    name = refusals[0].split("made '", 1)[1].split("'", 1)[0]
+    assert name in good, refusals[0]
+    fmu.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("h", [0.0, -0.01, INF, NAN])
+def test_a_step_size_that_is_not_positive_and_finite_is_refused(h):
+    fmu = FmuUnderTest(fmu_path("SMC")).initialize()
+    fmu.step(0.01, psi_d=0.1)
+    before = real_outputs_and_locals(fmu)
+    with pytest.raises(FMICallException) as err:
+        fmu.fmu.doStep(currentCommunicationPoint=fmu.t, communicationStepSize=h)
+    assert err.value.status == FMI2_ERROR
+    assert any("step size" in t and "finite number > 0" in t for s, t in fmu.messages if s == FMI2_ERROR)
+    assert real_outputs_and_locals(fmu) == before
+    fmu.fmu.freeInstance()
+
+
 def test_an_instance_refused_once_does_not_spoil_the_next_one():
     bad = FmuUnderTest(fmu_path("SMC"), phi=-1.0)
     bad.fmu.enterInitializationMode()

@@ -22,6 +22,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -67,11 +68,16 @@ typedef struct {
     Py_ssize_t *dirty, n_dirty;        /* set by the host since the slave last saw them */
     char *is_dirty;
     Py_ssize_t status_vr;              /* fmi_status in the store, or -1 */
+    /* The checked step: the Real inputs a step needs finite (the layout's fourth item). With them
+     * fmi2DoStep tests the inputs, the step size and the step's values on the store's doubles and
+     * calls the slave's step_values, which does no test of its own; what fails a test goes to the
+     * slave's do_step or diverged for its refusal. NULL: do_step does the tests. */
+    Py_ssize_t *checked, n_checked;
 } Instance;
 
 /* Method and attribute names, made once (interned: the lookups compare pointers). */
 static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_set_real, *s_set_integer,
-    *s_set_boolean, *s_fmi_status;
+    *s_set_boolean, *s_fmi_status, *s_step_values, *s_diverged;
 
 static int intern_names(void)
 {
@@ -85,7 +91,9 @@ static int intern_names(void)
     s_set_integer = PyUnicode_InternFromString("set_integer");
     s_set_boolean = PyUnicode_InternFromString("set_boolean");
     s_fmi_status = PyUnicode_InternFromString("fmi_status");
-    return s_fmi_status ? 0 : -1;
+    s_step_values = PyUnicode_InternFromString("step_values");
+    s_diverged = PyUnicode_InternFromString("diverged");
+    return s_fmi_status && s_step_values && s_diverged ? 0 : -1;
 }
 
 /* --- the interpreter ---------------------------------------------------------------------------- */
@@ -337,6 +345,9 @@ static void drop_store(Instance *inst)
     free(inst->after_step);
     free(inst->dirty);
     free(inst->is_dirty);
+    free(inst->checked);
+    inst->checked = NULL;
+    inst->n_checked = 0;
     inst->names = NULL;
     inst->reals = NULL;
     inst->ints = NULL;
@@ -450,8 +461,9 @@ static int bind_store(Instance *inst)
     if (!PyObject_HasAttrString(inst->slave, "fmi_value_layout"))
         return 0;
     PyObject *layout = PyObject_CallMethod(inst->slave, "fmi_value_layout", NULL);
-    PyObject *names = NULL, *kinds = NULL, *changed = NULL;
-    if (!layout || !PyArg_ParseTuple(layout, "O!SO!", &PyTuple_Type, &names, &kinds, &PyTuple_Type, &changed)) {
+    PyObject *names = NULL, *kinds = NULL, *changed = NULL, *checked = NULL;
+    if (!layout || !PyArg_ParseTuple(layout, "O!SO!|O!", &PyTuple_Type, &names, &kinds, &PyTuple_Type, &changed,
+                                     &PyTuple_Type, &checked)) {
         Py_XDECREF(layout);
         log_exception(inst, "fmi_value_layout");
         return -1;
@@ -486,6 +498,17 @@ static int bind_store(Instance *inst)
         inst->after_step[k] = vr;
     }
     inst->n_after_step = m;
+    if (!bad && checked && PyObject_HasAttr(inst->slave, s_step_values) && PyObject_HasAttr(inst->slave, s_diverged)) {
+        Py_ssize_t c = PyTuple_GET_SIZE(checked);
+        inst->checked = malloc((c ? c : 1) * sizeof *inst->checked);
+        bad = !inst->checked;
+        for (Py_ssize_t k = 0; !bad && k < c; k++) {
+            Py_ssize_t vr = PyLong_AsSsize_t(PyTuple_GET_ITEM(checked, k));
+            bad = vr < 0 || vr >= n || inst->kinds[vr] != 'R';
+            inst->checked[k] = vr;
+        }
+        inst->n_checked = c;
+    }
     Py_DECREF(layout);
     if (bad) {
         PyErr_Clear();
@@ -851,12 +874,116 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
     END
 }
 
+/* do_step's first tests on the store: a step size > 0 and every checked input finite. */
+static int step_may_go(const Instance *inst, double h)
+{
+    if (!(h > 0.0 && isfinite(h)))
+        return 0;
+    for (Py_ssize_t k = 0; k < inst->n_checked; k++)
+        if (!isfinite(inst->reals[inst->checked[k]]))
+            return 0;
+    return 1;
+}
+
+/* do_step's last test on the values a step returned: the index of the first Real that is not
+ * finite, or -1 (also when they cannot be read: push_list then says why). */
+static Py_ssize_t first_not_finite(const Instance *inst, PyObject *values)
+{
+    if (PyTuple_GET_SIZE(values) != inst->n_after_step)
+        return -1;
+    for (Py_ssize_t k = 0; k < inst->n_after_step; k++) {
+        if (inst->kinds[inst->after_step[k]] != 'R')
+            continue;
+        double d = PyFloat_AsDouble(PyTuple_GET_ITEM(values, k));
+        if (d == -1.0 && PyErr_Occurred()) {
+            PyErr_Clear();
+            return -1;
+        }
+        if (!isfinite(d))
+            return k;
+    }
+    return -1;
+}
+
+/* The store's values of what a step changes, as the slave's attributes held them (the last good). */
+static PyObject *stored_step_values(const Instance *inst)
+{
+    PyObject *values = PyTuple_New(inst->n_after_step);
+    for (Py_ssize_t k = 0; values && k < inst->n_after_step; k++) {
+        Py_ssize_t vr = inst->after_step[k];
+        char kind = inst->kinds[vr];
+        PyObject *v = kind == 'R' ? PyFloat_FromDouble(inst->reals[vr])
+                    : kind == 'I' ? PyLong_FromLong(inst->ints[vr]) : PyBool_FromLong(inst->ints[vr]);
+        if (!v) {
+            Py_CLEAR(values);
+            break;
+        }
+        PyTuple_SET_ITEM(values, k, v);
+    }
+    return values;
+}
+
+/* slave.<name>(*args), n <= 3; the result, or NULL with the exception logged. Steals the args. */
+static PyObject *call_n(Instance *inst, PyObject *name, const char *what, PyObject **args, size_t n)
+{
+    PyObject *stack[5] = {NULL, inst->slave}; /* [0]: the slot vectorcall may borrow */
+    int built = 1;
+    for (size_t i = 0; i < n; i++) {
+        stack[2 + i] = args[i];
+        built = built && args[i];
+    }
+    PyObject *r = built ? PyObject_VectorcallMethod(name, stack + 1, (n + 1) | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL)
+                        : NULL;
+    for (size_t i = 0; i < n; i++)
+        Py_XDECREF(args[i]);
+    if (!r) {
+        if (!PyErr_Occurred())
+            PyErr_NoMemory();
+        log_exception(inst, what);
+        PyErr_Clear();
+    }
+    return r;
+}
+
+/* A step whose first tests passed here (step_may_go): step_values, and its values tested before
+ * any is stored; the first that is not finite goes to diverged(t, index, the last good values),
+ * which refuses the step as do_step would. The status before with_refusal. */
+static fmi2Status checked_step(Instance *inst, double t, double h)
+{
+    if (pull(inst) != fmi2OK)
+        return fmi2Error;
+    PyObject *args[3] = {PyFloat_FromDouble(t), PyFloat_FromDouble(h), NULL};
+    PyObject *r = call_n(inst, s_step_values, "step_values", args, 2);
+    if (r && PyTuple_CheckExact(r)) {
+        Py_ssize_t bad = first_not_finite(inst, r);
+        if (bad < 0) {
+            fmi2Status stored = push_list(inst, r);
+            Py_DECREF(r);
+            return stored;
+        }
+        Py_DECREF(r);
+        PyObject *refusal[3] = {PyFloat_FromDouble(t), PyLong_FromSsize_t(bad), stored_step_values(inst)};
+        r = call_n(inst, s_diverged, "diverged", refusal, 3);
+    }
+    /* do_step's answer (the slave took its own path), diverged's, or an exception: the store
+     * takes the attributes as they are now, as after do_step */
+    fmi2Status stored = push(inst, 1);
+    if (!r)
+        return fmi2Error;
+    int ok = PyObject_IsTrue(r);
+    Py_DECREF(r);
+    return stored != fmi2OK ? stored : ok == 0 ? fmi2Discard : fmi2OK;
+}
+
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior)
 {
     (void)noPrior;
     BEGIN
     PyObject *r = NULL;
-    status = call2(inst, s_do_step, "do_step", PyFloat_FromDouble(t), PyFloat_FromDouble(h), &r);
+    if (inst->checked && step_may_go(inst, h))
+        status = checked_step(inst, t, h);
+    else
+        status = call2(inst, s_do_step, "do_step", PyFloat_FromDouble(t), PyFloat_FromDouble(h), &r);
     if (r) {
         int ok = PyObject_IsTrue(r);
         Py_DECREF(r);
