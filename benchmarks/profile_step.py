@@ -92,12 +92,17 @@ def fmi_layer() -> list[tuple[str, float, float, float]]:
     return rows
 
 
-def instructions(tree: Path) -> int:
-    """Instructions a step (callgrind), of the API loop on scenario 3, in ``tree``."""
+def instructions(tree: Path, models: bool = False) -> int:
+    """Instructions a step (callgrind), of the API loop on scenario 3 in ``tree``; ``models``: of
+    the same loop over the plain model classes, no FMI (bench.py's variant e)."""
     def count(stop: float) -> int:
-        code = (f"import sys; sys.path.insert(0, {str(tree)!r})\nimport orchestrator\n"
-                f"r = orchestrator.simulate({str(tree / 'ssp' / 'scenario3.json')!r}, stop_time={stop}, record=None)\n"
-                f"assert r.completed, r.reason")
+        if models:
+            code = (f"import sys; sys.path[:0] = [{str(tree)!r}, {str(tree / 'benchmarks')!r}]\n"
+                    f"import bench\nbench.variant_models({stop})")
+        else:
+            code = (f"import sys; sys.path.insert(0, {str(tree)!r})\nimport orchestrator\n"
+                    f"r = orchestrator.simulate({str(tree / 'ssp' / 'scenario3.json')!r}, stop_time={stop}, record=None)\n"
+                    f"assert r.completed, r.reason")
         # a fixed hash seed: with a random one, dict layouts and so the set-up's count vary by
         # tens of millions of instructions from run to run, more than the steps' difference
         r = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, "-c", code],
@@ -120,9 +125,11 @@ def main(argv=None) -> int:
     if args.instructions:
         if shutil.which("valgrind") is None:
             raise SystemExit("--instructions needs valgrind on the PATH")
-        print("| tree | instructions a step |\n| --- | ---: |")
+        print("| tree | instructions a step | the models alone (no FMI) | the rest: FMI layer and master |")
+        print("| --- | ---: | ---: | ---: |")
         for tree in args.tree or [ROOT]:
-            print(f"| {tree} | {instructions(tree.resolve()):,} |")
+            whole, models = instructions(tree.resolve()), instructions(tree.resolve(), models=True)
+            print(f"| {tree} | {whole:,} | {models:,} | {whole - models:,} ({(whole - models) / whole:.0%}) |")
         return 0
     import orchestrator
     orchestrator.check(orchestrator.load(SCENARIO3))  # builds the FMUs if needed
