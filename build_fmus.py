@@ -26,7 +26,7 @@ from pathlib import Path
 
 from components import FMU_NAMES
 from components.pythonfmu_workarounds import (ENTRY_POINT, compile_native_layer, entry_module_name,
-                                              install_native_layer, package_name)
+                                              install_native_layer, add_bytecode, package_name)
 
 HERE = Path(__file__).resolve().parent
 STAMP = ".build-stamp.json"
@@ -129,6 +129,7 @@ def _build(dest: Path, names, force: bool, src: Path, quiet: bool) -> list[Path]
             FmuBuilder.build_FMU(script, dest=staged, project_files=[pkg_dir])
             if native is not None:
                 install_native_layer(staged, name, *native)
+            add_bytecode(staged)
             shutil.move(str(staged), str(target.with_suffix(".fmu.tmp")))
             os.replace(target.with_suffix(".fmu.tmp"), target)  # readers never see half an FMU
             built.append(target)

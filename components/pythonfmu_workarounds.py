@@ -156,3 +156,28 @@ def install_native_layer(fmu: Path, model_identifier: str, loader: Path, impleme
                 new.writestr(item, old.read(item))
         new.writestr(f"resources/{RUNTIME_FILE}", python_runtime())
     staged.replace(fmu)
+
+
+def add_bytecode(fmu: Path) -> None:
+    """Each Python file under resources/ compiled beside it (``__pycache__``, this interpreter's
+    tag), as hash-checked bytecode: unpacked anew into a temporary folder by each host process,
+    the FMU's modules were compiled from source at every start (40 ms of a process's start here).
+    A host of another Python version ignores the files; a source that differs from the one
+    compiled is compiled again (the hash is checked at import)."""
+    import importlib.util
+    import py_compile
+    import tempfile
+    staged = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu) as old, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as new, \
+            tempfile.TemporaryDirectory(prefix="auv_fmu_bytecode_") as tmp:
+        for item in old.infolist():
+            data = old.read(item)
+            new.writestr(item, data)
+            if item.filename.startswith("resources/") and item.filename.endswith(".py"):
+                source = Path(tmp) / Path(item.filename).name
+                source.write_bytes(data)
+                compiled = Path(tmp) / "compiled.pyc"
+                py_compile.compile(str(source), cfile=str(compiled), dfile=item.filename, doraise=True,
+                                   invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+                new.writestr(importlib.util.cache_from_source(item.filename), compiled.read_bytes())
+    staged.replace(fmu)
