@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import build_fmus
-from fmu_harness import FmuUnderTest, fmu_path
+from fmu_harness import ROOT, FmuUnderTest, fmu_path
 
 
 def bundled_package(fmu: Path) -> tuple[str, str]:
@@ -27,25 +27,45 @@ def bundled_package(fmu: Path) -> tuple[str, str]:
     return package, h.hexdigest()
 
 
+ONE_PROCESS = """
+import json, sys
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+import build_fmus
+from fmu_harness import ROOT, FmuUnderTest, fmu_path
+instances = [FmuUnderTest(fmu_path(n), instance_name=n) for n in build_fmus.FMU_NAMES]
+seen = []
+for inst in instances:
+    inst.initialize()
+    seen.append((inst.md.modelName, inst.get("code_origin"), str(inst.unzipdir)))
+print(json.dumps(seen))
+for inst in instances:
+    inst.close()
+"""
+
+
 def test_all_fmus_in_one_process_each_run_the_package_they_bundle():
-    instances = [FmuUnderTest(fmu_path(n), instance_name=n) for n in build_fmus.FMU_NAMES]
-    try:
-        for inst in instances:
-            inst.initialize()
-            package, _ = bundled_package(fmu_path(inst.md.modelName))
-            name, folder = inst.get("code_origin").split(":", 1)
-            assert name == package
-            # The folder is inside this FMU's own extraction, not another FMU's.
-            assert Path(folder).resolve().is_relative_to(Path(inst.unzipdir).resolve()) or \
-                _same_sources(Path(folder), package, inst)
-    finally:
-        for inst in instances:
-            inst.close()
+    # In a fresh interpreter: in this one an earlier test may have imported the package from an
+    # FMU unpacked into a folder since removed (fmpy's simulate_fmu), and a module stays imported.
+    import json
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-c", ONE_PROCESS, str(ROOT), str(ROOT / "tests")],
+                       capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    seen = json.loads(r.stdout.strip().splitlines()[-1])
+    assert [model for model, _, _ in seen] == list(build_fmus.FMU_NAMES)
+    for model, origin, unzipdir in seen:
+        package, _ = bundled_package(fmu_path(model))
+        name, folder = origin.split(":", 1)
+        assert name == package
+        # The folder is inside this FMU's own extraction, not another FMU's.
+        assert Path(folder).resolve().is_relative_to(Path(unzipdir).resolve()) or \
+            _same_sources(Path(folder), package, unzipdir)
 
 
-def _same_sources(folder: Path, package: str, inst: FmuUnderTest) -> bool:
+def _same_sources(folder: Path, package: str, unzipdir: str) -> bool:
     """A folder of another FMU is acceptable only if it holds byte-identical sources."""
-    own = Path(inst.unzipdir) / "resources" / package
+    own = Path(unzipdir) / "resources" / package
     return all((folder / p.name).read_bytes() == p.read_bytes() for p in own.glob("*.py"))
 
 
