@@ -190,7 +190,7 @@ def short_cases(tmp: Path, cases: int, stop: float, repeat: int) -> int:
     print(f"| CPU taken by the hypervisor during the 2-worker campaigns (share of 2 cores) | "
           f"{statistics.median(stolen[2]):.0%} | {min(stolen[2]):.0%} |")
     print(f"| the same cases in plain processes, no Dask: 2 / 1 (the machine's ceiling now) | {ceiling:.2f} | "
-          f"{max(a / b for a, b in zip(plain[1], plain[2])):.2f} |")
+          f"{min(plain[1]) / min(plain[2]):.2f} |")
     print(f"| a case on 1 worker: its loop (ms, median) | {loop * 1e3:.1f} | |")
     print(f"| a case on 1 worker: the rest in the worker (ms, median) | {rest * 1e3:.1f} | |")
     print("\nper repetition, 1 worker / 2 workers (s), CPU stolen in the 2-worker run, plain 2 / 1:")
