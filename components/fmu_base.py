@@ -220,9 +220,16 @@ class _VariableTable:
     attributes: dict      # kind -> {value reference: attribute}
     starts: dict          # attribute -> start value
     inputs: tuple         # the Real inputs, checked before a step
-    real_results: tuple   # the Real outputs and locals, checked after it
+    input_values: Any     # their values out of an instance's __dict__ (values_of)
     real_parameters: tuple
+    # what a step changes, checked after it and, for the native layer, returned to it: the Real
+    # outputs and locals (pythonfmu's binary), or every output and local in the layer's order
+    # (layout_results) once it asked for fmi_value_layout; each with its values_of
+    real_results: tuple
+    real_result_values: Any
     layout: tuple         # fmi_value_layout's answer
+    layout_results: tuple
+    layout_result_values: Any
 
 
 def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple, tuple]:
@@ -251,15 +258,19 @@ def _variable_table(cls) -> _VariableTable:
         var.getter = var.setter = _unbound
         table[vr] = var
     specs = cls.VARIABLES
+    inputs = tuple(s.name for s in specs if s.causality == INPUT and s.kind is float)
+    real_results = tuple(s.name for s in specs if s.causality in (OUTPUT, LOCAL) and s.kind is float)
+    layout = _value_layout(table)
+    layout_results = tuple(layout[0][vr] for vr in layout[2])
     return _VariableTable(
         vars=table,
         attributes={kind: {vr: v.local_name for vr, v in table.items() if isinstance(v, kind)}
                     for kind in (Real, Integer, Boolean, String)},
         starts={STATUS_VARIABLE: FMI2_OK, **{spec.name: spec.start for spec in specs}},
-        inputs=tuple(s.name for s in specs if s.causality == INPUT and s.kind is float),
-        real_results=tuple(s.name for s in specs if s.causality in (OUTPUT, LOCAL) and s.kind is float),
+        inputs=inputs, input_values=values_of(inputs),
         real_parameters=tuple(s.name for s in specs if s.causality == PARAMETER and s.kind is float),
-        layout=_value_layout(table))
+        real_results=real_results, real_result_values=values_of(real_results),
+        layout=layout, layout_results=layout_results, layout_result_values=values_of(layout_results))
 
 
 class AuvSlave(Fmi2Slave):
@@ -282,13 +293,10 @@ class AuvSlave(Fmi2Slave):
         self.model = None
         self._shimmed = has_native_layer(kwargs.get("resources"))
         self.code_origin = CODE_ORIGIN
-        self._attributes, self._layout = table.attributes, table.layout
-        self._inputs, self._real_parameters = table.inputs, table.real_parameters
-        # what a step changes, checked after it: the Reals (pythonfmu's binary), or every output
-        # and local in the native layer's order once it asked for fmi_value_layout
-        self._step_results = table.real_results
+        self._attributes = table.attributes
+        self._inputs, self._input_values, self._real_parameters = table.inputs, table.input_values, table.real_parameters
+        self._step_results, self._result_values = table.real_results, table.real_result_values
         self._shimmed_store = False
-        self._input_values, self._result_values = values_of(self._inputs), values_of(self._step_results)
 
     def register_variable(self, var, nested: bool = True):
         raise TypeError(f"{type(self).__name__}: declare variable {var.name!r} in VARIABLES (the variables "
@@ -376,12 +384,11 @@ class AuvSlave(Fmi2Slave):
         call), the value references a step may change (outputs and locals), and the Real inputs
         a step needs finite (the layer tests them, and then calls step_values). With it the
         host's fmi2Get*/fmi2Set* are C alone; the attributes stay the model's values."""
-        names, kinds, changed, _ = self._layout
+        table = self._table
         # From now on a step returns these values, in this order, to the layer (no look-ups there)
-        self._step_results = tuple(names[vr] for vr in changed)
-        self._result_values = values_of(self._step_results)
+        self._step_results, self._result_values = table.layout_results, table.layout_result_values
         self._shimmed_store = True  # (exitInitializationMode takes the first last-good values)
-        return self._layout
+        return table.layout
 
     # The variables are plain attributes, read and written by name per type; a reference of
     # another type or none falls back to pythonfmu, which raises the TypeError (or KeyError) it

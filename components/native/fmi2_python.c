@@ -633,25 +633,43 @@ static PyObject *cached_refs(Instance *inst, int kind, const fmi2ValueReference 
     return list;
 }
 
-/* slave.<name>(a[, b]) with a cached method name; fmi2Error (logged) if it raised. Steals a, b. */
+/* slave.<name>(*args), n <= 3; the result, or NULL with the exception logged. Steals the args. */
+static PyObject *call_n(Instance *inst, PyObject *name, const char *what, PyObject **args, size_t n)
+{
+    PyObject *stack[5] = {NULL, inst->slave}; /* [0]: the slot vectorcall may borrow */
+    int built = 1;
+    for (size_t i = 0; i < n; i++) {
+        stack[2 + i] = args[i];
+        built = built && args[i];
+    }
+    PyObject *r = built ? PyObject_VectorcallMethod(name, stack + 1, (n + 1) | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL)
+                        : NULL;
+    for (size_t i = 0; i < n; i++)
+        Py_XDECREF(args[i]);
+    if (!r) {
+        if (!PyErr_Occurred())
+            PyErr_NoMemory();
+        log_exception(inst, what);
+        PyErr_Clear();
+    }
+    return r;
+}
+
+/* slave.<name>(a[, b]) after the host's values reached the slave, the store refreshed after it;
+ * fmi2Error (logged) if it raised. Steals a, b. */
 static fmi2Status call2(Instance *inst, PyObject *name, const char *what, PyObject *a, PyObject *b,
                         PyObject **result)
 {
+    PyObject *args[2] = {a, b};
     if (pull(inst) != fmi2OK) {
         Py_XDECREF(a);
         Py_XDECREF(b);
         return fmi2Error;
     }
-    PyObject *stack[4] = {NULL, inst->slave, a, b}; /* [0]: the slot vectorcall may borrow */
-    PyObject *r = a ? PyObject_VectorcallMethod(name, stack + 1, (b ? 3 : 2) | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL)
-                    : NULL;
-    Py_XDECREF(a);
-    Py_XDECREF(b);
+    PyObject *r = call_n(inst, name, what, args, b ? 2 : 1);
     int after_step = name == s_do_step;
     if (!r) {
-        log_exception(inst, what);
         push(inst, after_step);
-        PyErr_Clear();
         return fmi2Error;
     }
     if (result)
@@ -921,28 +939,6 @@ static PyObject *stored_step_values(const Instance *inst)
         PyTuple_SET_ITEM(values, k, v);
     }
     return values;
-}
-
-/* slave.<name>(*args), n <= 3; the result, or NULL with the exception logged. Steals the args. */
-static PyObject *call_n(Instance *inst, PyObject *name, const char *what, PyObject **args, size_t n)
-{
-    PyObject *stack[5] = {NULL, inst->slave}; /* [0]: the slot vectorcall may borrow */
-    int built = 1;
-    for (size_t i = 0; i < n; i++) {
-        stack[2 + i] = args[i];
-        built = built && args[i];
-    }
-    PyObject *r = built ? PyObject_VectorcallMethod(name, stack + 1, (n + 1) | PY_VECTORCALL_ARGUMENTS_OFFSET, NULL)
-                        : NULL;
-    for (size_t i = 0; i < n; i++)
-        Py_XDECREF(args[i]);
-    if (!r) {
-        if (!PyErr_Occurred())
-            PyErr_NoMemory();
-        log_exception(inst, what);
-        PyErr_Clear();
-    }
-    return r;
 }
 
 /* A step whose first tests passed here (step_may_go): step_values, and its values tested before
