@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from .physics import ParameterError, VehicleModel, clip, require_positive, require_range, sat
 
 STATUS_SOLVED = 1  # piqp's PIQP_SOLVED; the rudder baseline reports it too (closed form)
@@ -23,6 +21,7 @@ STATUS_SOLVED = 1  # piqp's PIQP_SOLVED; the rudder baseline reports it too (clo
 
 W_MAX, Q_MIN = 1e8, 1e-6
 SOLVED = 1  # piqp's status of a solved problem
+np = None  # numpy, imported by the first QPAllocator
 
 
 @dataclass
@@ -66,7 +65,11 @@ def feasible_interval(x_prev: float, dx_max: float) -> tuple[float, float]:
 class QPAllocator:
     def __init__(self, params: AllocatorParameters | None = None,
                  delta0: float = 0.0, u_bow0: float = 0.0):
-        import piqp  # imported here so that the rest of the package works without it
+        # numpy and piqp are imported by the QP allocator alone: the other FMUs run without them,
+        # and a self-contained FMU bundles only what it imports (components/python_bundle.py).
+        global np
+        import numpy as np
+        import piqp
 
         self.p = params or AllocatorParameters()
         self.p.validate()
