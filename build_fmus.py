@@ -1,7 +1,7 @@
 """Build the heading-loop FMUs from ``components/`` into ``fmus/`` with pythonfmu.
 
-    python build_fmus.py [--dest DIR] [--force] [NAME ...]      (in a checkout)
-    python -m build_fmus [--dest DIR] [--force] [NAME ...]      (installed)
+    python build_fmus.py [--dest DIR] [--force] [--self-contained] [NAME ...]      (in a checkout)
+    python -m build_fmus [--dest DIR] [--force] [--self-contained] [NAME ...]      (installed)
 
 In a checkout the FMUs go into its own ``fmus/``; installed from the wheel, into the user's cache
 (``$XDG_CACHE_HOME/auv-heading-cosim/fmus``, else ``~/.cache/...``), never into site-packages.
@@ -9,7 +9,9 @@ In a checkout the FMUs go into its own ``fmus/``; installed from the wheel, into
 Every FMU bundles the whole ``components`` package under a name made from a hash of its sources,
 ``auv_components_<hash>`` (components/pythonfmu_workarounds.py says why, with the other
 workarounds pythonfmu 0.7 needs). A build is skipped when the FMU exists and its recorded source
-hash is current. This module is also the orchestrator's FMU builder for these names
+hash is current and it carries what is asked for (``--self-contained``: its own Python runtime,
+components/python_bundle.py) and the best binary this machine can give (the native layer, once it
+can be had). This module is also the orchestrator's FMU builder for these names
 (``names``, ``outdated``, ``build``; registered in pyproject.toml).
 """
 from __future__ import annotations
@@ -25,8 +27,9 @@ import tempfile
 from pathlib import Path
 
 from components import FMU_NAMES
-from components.pythonfmu_workarounds import (ENTRY_POINT, compile_native_layer, entry_module_name,
-                                              install_native_layer, add_bytecode, package_name)
+from components.pythonfmu_workarounds import (ENTRY_POINT, RUNTIME_FILE, add_bytecode, entry_module_name,
+                                              install_native_layer, native_layer, native_layer_available,
+                                              package_name)
 
 HERE = Path(__file__).resolve().parent
 STAMP = ".build-stamp.json"
@@ -83,33 +86,59 @@ def _read_stamp(dest: Path) -> dict:
         return {}
 
 
-def outdated(dest: Path, names=FMU_NAMES, src: Path | None = None) -> list[str]:
-    """The FMUs in ``dest`` that are missing or were built from other sources."""
+# What the stamp records of each FMU: the sources' hash, the binary it carries ("native": this
+# project's layer; "pythonfmu": pythonfmu's own, where the layer could not be had) and its runtime
+# ("self-contained": its own Python in resources/python; "machine": the build machine's).
+def _current(entry, digest: str, self_contained: bool, native: bool) -> bool:
+    if not isinstance(entry, dict) or entry.get("source") != digest:
+        return False
+    if native and entry.get("binary") != "native":
+        return False  # the native layer can be had now: build again with it
+    return not self_contained or entry.get("runtime") == "self-contained"
+
+
+def outdated(dest: Path, names=FMU_NAMES, src: Path | None = None, self_contained: bool = False) -> list[str]:
+    """The FMUs in ``dest`` that are missing, were built from other sources, carry pythonfmu's
+    binary where the native layer can now be had, or lack a runtime of their own when
+    ``self_contained`` asks for one (a self-contained FMU serves where one is not asked for)."""
     digest = source_digest(src)
     stamp = _read_stamp(dest)
-    return [n for n in names if not (dest / f"{n}.fmu").is_file() or stamp.get(n) != digest]
+    native = native_layer_available()
+    return [n for n in names if not (dest / f"{n}.fmu").is_file()
+            or not _current(stamp.get(n), digest, self_contained, native)]
 
 
 def build(dest: Path | None = None, names=FMU_NAMES, force: bool = False,
-          src: Path | None = None, quiet: bool = False) -> list[Path]:
-    """Build the named FMUs into ``dest`` (default: ``default_dest()``); return those (re)built."""
+          src: Path | None = None, quiet: bool = False, self_contained: bool = False) -> list[Path]:
+    """Build the named FMUs into ``dest`` (default: ``default_dest()``); return those (re)built.
+    ``self_contained``: each with its own Python runtime (components/python_bundle.py)."""
     dest = Path(dest) if dest is not None else default_dest()
     src = src or components_dir()
     unknown = [n for n in names if n not in FMU_NAMES]
     if unknown:
         raise SystemExit(f"build_fmus: unknown FMU {unknown}; valid names: {', '.join(FMU_NAMES)}")
+    if self_contained:
+        from components.python_bundle import BundleError, shared_library
+        try:
+            shared_library()
+        except BundleError as err:
+            raise SystemExit(str(err)) from None
+        if not native_layer_available():
+            raise SystemExit("build_fmus: --self-contained needs the native layer (a self-contained runtime is "
+                             "started by it), and this install has neither its prebuilt binaries nor a C "
+                             "compiler with the Python headers to build them")
     dest.mkdir(parents=True, exist_ok=True)
     # One build at a time per folder (several runs may start at once): the others wait, then
     # find the FMUs current.
     with open(dest / ".build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        return _build(dest, names, force, src, quiet)
+        return _build(dest, names, force, src, quiet, self_contained)
 
 
-def _build(dest: Path, names, force: bool, src: Path, quiet: bool) -> list[Path]:
+def _build(dest: Path, names, force: bool, src: Path, quiet: bool, self_contained: bool) -> list[Path]:
     from pythonfmu import FmuBuilder
 
-    todo = list(names) if force else outdated(dest, names, src)
+    todo = list(names) if force else outdated(dest, names, src, self_contained)
     digest = source_digest(src)
     pkg = package_name(digest)
     built = []
@@ -120,7 +149,7 @@ def _build(dest: Path, names, force: bool, src: Path, quiet: bool) -> list[Path]
         for path in source_files(src):
             if path.suffix == ".py":
                 shutil.copy2(path, pkg_dir / path.name)
-        native = compile_native_layer(src / "native", tmp, quiet)
+        native = native_layer(src / "native", tmp, quiet) if todo else None
         for name in todo:
             script = tmp / f"{entry_module_name(name, digest)}.py"
             script.write_text(ENTRY_POINT.format(name=name, pkg=pkg))
@@ -130,14 +159,26 @@ def _build(dest: Path, names, force: bool, src: Path, quiet: bool) -> list[Path]
             if native is not None:
                 install_native_layer(staged, name, *native)
             add_bytecode(staged)
+            note = ""
+            if self_contained:
+                from fmpy import read_model_description
+                from components.python_bundle import BundleError, add_runtime
+                try:
+                    bundle = add_runtime(staged, name, read_model_description(str(staged)).guid, RUNTIME_FILE)
+                except BundleError as err:
+                    raise SystemExit(str(err)) from None
+                add_bytecode(staged, under="resources/python/site-packages/")
+                note = (f" (self-contained: {staged.stat().st_size / 1e6:.1f} MB, packages "
+                        f"{' '.join(bundle['packages']) or 'none'})")
             shutil.move(str(staged), str(target.with_suffix(".fmu.tmp")))
             os.replace(target.with_suffix(".fmu.tmp"), target)  # readers never see half an FMU
             built.append(target)
             stamp = _read_stamp(dest)
-            stamp[name] = digest
+            stamp[name] = {"source": digest, "binary": "native" if native is not None else "pythonfmu",
+                           "runtime": "self-contained" if self_contained else "machine"}
             (dest / STAMP).write_text(json.dumps(stamp, indent=1, sort_keys=True) + "\n")
             if not quiet:
-                print(f"built {target}", file=sys.stderr)
+                print(f"built {target}{note}", file=sys.stderr)
         # Forget what the builder imported from this folder: FMUs loaded later in this process
         # must import their own bundled copy, not a module whose files are gone.
         sys.path[:] = [p for p in sys.path if not p.startswith(str(tmp))]
@@ -169,25 +210,36 @@ def builds_into(folder: Path) -> bool:
         return False
 
 
-def check_runtime(fmu: Path) -> list[str]:
-    """What this machine lacks to run ``fmu`` in a host that is not Python (empty: nothing)."""
-    import os
+def _runtime_record(fmu: Path) -> tuple[dict[str, list[str]], str | None]:
+    """The FMU's resources/python-runtime.txt as {key: [values]}, or why it cannot be read."""
     import zipfile
     from components.pythonfmu_workarounds import RUNTIME_FILE
     try:
         with zipfile.ZipFile(fmu) as z:
             text = z.read(f"resources/{RUNTIME_FILE}").decode()
     except (OSError, KeyError, zipfile.BadZipFile) as err:
-        return [f"{fmu}: no resources/{RUNTIME_FILE} ({err}): built without the native layer?"]
+        return {}, f"{fmu}: no resources/{RUNTIME_FILE} ({err}): built without the native layer?"
     record: dict[str, list[str]] = {}
     for line in text.splitlines():
         if line and not line.startswith("#") and "=" in line:
             key, value = line.split("=", 1)
             record.setdefault(key, []).append(value)
+    return record, None
+
+
+def check_runtime(fmu: Path) -> tuple[str, list[str]]:
+    """How ``fmu`` runs in a host that is not Python on this machine, and what the machine lacks
+    for it (empty: nothing)."""
+    record, unreadable = _runtime_record(fmu)
+    if unreadable:
+        return "", [unreadable]
+    version = record.get("version", ["?"])[0]
+    if record.get("bundle") and not os.environ.get("FMU_PYTHON_LIBRARY"):
+        return (f"in process, on its own Python {version} runtime (resources/{record['bundle'][0]}): needs no Python "
+                f"on the machine", [])
     library = os.environ.get("FMU_PYTHON_LIBRARY") or record.get("library", [""])[0]
     home = os.environ.get("FMU_PYTHON_HOME") or record.get("home", [""])[0]
     paths = [p for p in os.environ.get("FMU_PYTHON_PATH", "").split(":") if p] + record.get("path", [])
-    version = record.get("version", ["?"])[0]
     missing = []
     if not library or not Path(library).is_file():
         missing.append(f"libpython {version}: {library or '(none recorded)'} does not exist; set FMU_PYTHON_LIBRARY")
@@ -196,13 +248,14 @@ def check_runtime(fmu: Path) -> list[str]:
     for pkg in record.get("packages", [""])[0].split():
         if not any((Path(p) / pkg).is_dir() for p in paths):
             missing.append(f"the package {pkg} in {':'.join(paths) or '(no path)'}; set FMU_PYTHON_PATH")
-    return missing
+    return f"in process, on Python {version} from {library}", missing
 
 
-def check_python_host(fmu: Path, python: str) -> list[str]:
-    """What happens to ``fmu`` in a Python host ``python``, found by running it there: a bare ctypes
-    host (components/native/py_host.py) instantiates it and takes 10 steps, once as it is and once
-    after importing numpy first, as fmpy does. Empty: it runs in both."""
+def check_python_host(fmu: Path, python: str) -> tuple[str, list[str]]:
+    """How ``fmu`` runs in a Python host ``python``, found by running it there: a bare ctypes host
+    (components/native/py_host.py) instantiates it and takes 10 steps, once as it is and once
+    after importing numpy first, as fmpy does. (the FMU's own words for the way it ran, problems;
+    no problems: it runs in both)."""
     import subprocess
     import tempfile
     from fmpy import extract, read_model_description
@@ -210,20 +263,22 @@ def check_python_host(fmu: Path, python: str) -> list[str]:
     try:
         md = read_model_description(str(fmu))
     except Exception as err:
-        return [f"cannot read the model description ({err})"]
-    problems = []
+        return "", [f"cannot read the model description ({err})"]
+    problems, ways = [], []
     with tempfile.TemporaryDirectory(prefix="auv_host_check_") as tmp:
         folder = extract(str(fmu), tmp)
         for extra, what in (([], "as it is"), (["--import", "numpy"], "after importing numpy, as fmpy does")):
             try:
                 run = subprocess.run([python, str(host), folder, md.coSimulation.modelIdentifier, md.guid, *extra],
-                                     capture_output=True, text=True, timeout=120)
+                                     capture_output=True, text=True, timeout=300)
             except (OSError, subprocess.TimeoutExpired) as err:
-                return [f"cannot run {python} ({err})"]
+                return "", [f"cannot run {python} ({err})"]
+            ways += [line[len("[mode] "):] for line in run.stderr.splitlines() if line.startswith("[mode] ")]
             if run.returncode != 0:
-                said = [line.split("] ", 1)[-1] for line in run.stderr.splitlines() if line.startswith("[")]
+                said = [line.split("] ", 1)[-1] for line in run.stderr.splitlines()
+                        if line.startswith("[") and not line.startswith("[mode] ")]
                 problems.append(f"{what}: " + (said[-1] if said else run.stderr.strip()[-300:] or "refused"))
-    return problems
+    return "; ".join(dict.fromkeys(ways)), problems
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -239,21 +294,25 @@ def main(argv: list[str] | None = None) -> int:
                         help="output folder (default: the checkout's fmus/; installed: the user's cache, "
                              "$XDG_CACHE_HOME/auv-heading-cosim/fmus or ~/.cache/auv-heading-cosim/fmus)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    parser.add_argument("--self-contained", action="store_true",
+                        help="each FMU with its own Python runtime in resources/python (its libpython, the "
+                             "standard library it imports, the packages it imports): runs in hosts that have "
+                             "no Python or another one (docs/interop.md)")
     args = parser.parse_args(argv)
     if args.check_runtime and args.host_python:
-        problems = {fmu: check_python_host(fmu, args.host_python) for fmu in args.check_runtime}
-        for fmu, said in problems.items():
-            print(f"{fmu}: " + (f"runs in the Python host {args.host_python}" if not said else
+        checked = {fmu: check_python_host(fmu, args.host_python) for fmu in args.check_runtime}
+        for fmu, (way, said) in checked.items():
+            print(f"{fmu}: " + (f"runs in the Python host {args.host_python}: {way}" if not said else
                                 f"in the Python host {args.host_python}: " + "; ".join(said)))
-        return 1 if any(problems.values()) else 0
+        return 1 if any(said for _, said in checked.values()) else 0
     if args.check_runtime:
-        problems = {fmu: check_runtime(fmu) for fmu in args.check_runtime}
-        for fmu, missing in problems.items():
-            print(f"{fmu}: " + ("ready for any FMI host that is not Python on this machine (a Python host: "
+        checked = {fmu: check_runtime(fmu) for fmu in args.check_runtime}
+        for fmu, (way, missing) in checked.items():
+            print(f"{fmu}: " + (f"ready for any FMI host that is not Python on this machine: {way} (a Python host: "
                                 "--host-python PATH)" if not missing else "this machine lacks " + "; ".join(missing)))
-        return 1 if any(problems.values()) else 0
+        return 1 if any(missing for _, missing in checked.values()) else 0
     dest = args.dest or default_dest()
-    built = build(dest, tuple(args.names), force=args.force)
+    built = build(dest, tuple(args.names), force=args.force, self_contained=args.self_contained)
     if not built:
         print(f"FMUs in {dest} are up to date", file=sys.stderr)
     return 0

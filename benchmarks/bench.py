@@ -8,7 +8,7 @@ are not, the same for every variant):
 
   (a) the orchestrator with full MCAP logging        (b) the orchestrator, logging off
   (c) a minimal hand-written fmpy loop, no logging   (d) libcosim running the exported SSP
-  (e) the model classes called from Python, no FMI
+  (e) the model classes called from Python, no FMI  (f) (b) with every FMU out of process
 
 Then a breakdown of (a) per phase, the QP solve-time distribution, the MCAP write rate and the
 peak memory of 80 s and 400 s runs. Prints a table; it is not a test.
@@ -32,9 +32,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
-VARIANTS = ("a", "b", "c", "d", "e")
+VARIANTS = ("a", "b", "c", "d", "e", "f")
 LABELS = {"a": "(a) orchestrator, full MCAP log", "b": "(b) orchestrator, no log",
-          "c": "(c) minimal fmpy loop", "d": "(d) libcosim, exported SSP", "e": "(e) models, no FMI"}
+          "c": "(c) minimal fmpy loop", "d": "(d) libcosim, exported SSP", "e": "(e) models, no FMI",
+          "f": "(f) as (b), every FMU out of process"}
+# (f): the same run with FMU_OUT_OF_PROCESS=1, each FMU's model in a process of its own (docs/interop.md)
+ENVIRONMENTS = {"f": {"FMU_OUT_OF_PROCESS": "1"}}
 
 
 # --- the variants, each run in its own process (--one) ------------------------------------------
@@ -216,7 +219,7 @@ def one(args) -> None:
     out = Path(tempfile.mkdtemp()) / "bench.mcap"
     if args.one == "a":
         r = variant_orchestrator(args.stop, True, out)
-    elif args.one == "b":
+    elif args.one in ("b", "f"):  # f: the environment of child() makes it out of process
         r = variant_orchestrator(args.stop, False, out)
     elif args.one == "c":
         r = variant_fmpy_loop(args.stop)
@@ -243,8 +246,9 @@ def one(args) -> None:
 
 
 def child(variant: str, stop: float, ssp: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "FMU_OUT_OF_PROCESS"}
     r = subprocess.run([sys.executable, __file__, "--one", variant, "--stop", str(stop), "--ssp", str(ssp)],
-                       capture_output=True, text=True, cwd=ROOT, timeout=3600)
+                       capture_output=True, text=True, cwd=ROOT, timeout=3600, env={**env, **ENVIRONMENTS.get(variant, {})})
     if r.returncode != 0:
         raise SystemExit(f"variant {variant} failed: {r.stderr[-2000:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -289,9 +293,10 @@ def main() -> int:
         print(f"| {LABELS[v]} | {med[v]:.3f} | {steps / med[v]:,.0f} | {med[v] / steps * 1e6:.1f} | "
               f"{min(samples[v]):.2f}-{max(samples[v]):.2f} |")
     ratios = {"a/c": med["a"] / med["c"], "b/c": med["b"] / med["c"], "d/a": med["d"] / med["a"],
-              "a/e": med["a"] / med["e"], "c/e": med["c"] / med["e"]}
+              "a/e": med["a"] / med["e"], "c/e": med["c"] / med["e"], "f/b": med["f"] / med["b"]}
     # d/a and a/e: issue 21's targets (the master and its log near the models' own cost)
-    targets = {"a/c": ("<=", 1.5), "b/c": ("<=", 1.15), "d/a": (">=", 3.0), "a/e": ("<=", 2.0), "c/e": None}
+    targets = {"a/c": ("<=", 1.5), "b/c": ("<=", 1.15), "d/a": (">=", 3.0), "a/e": ("<=", 2.0), "c/e": None,
+               "f/b": None}
     print()
     print("| ratio | value | target | met |")
     print("| --- | ---: | --- | --- |")
@@ -299,6 +304,10 @@ def main() -> int:
         t = targets[k]
         met = "–" if t is None else ("yes" if (v <= t[1] if t[0] == "<=" else v >= t[1]) else "**no**")
         print(f"| {k} | {v:.2f} | {'' if t is None else f'{t[0]} {t[1]}'} | {met} |")
+    # issue 28's target: out of process costs at most 10 µs more per FMU step (four FMUs a step)
+    extra = (med["f"] - med["b"]) / (steps * 4) * 1e6
+    print(f"\nout of process: {extra:.1f} µs more per FMU step than in process ((f - b) / (4 x {steps}); "
+          f"target <= 10 µs: {'met' if extra <= 10 else '**not met**'})")
 
     bd = child("breakdown", args.stop, ssp)
     print()

@@ -67,7 +67,9 @@ def entry_module_name(name: str, digest: str) -> str:
 
 NATIVE_PLATFORM = "linux64"
 LOADER_SOURCE, IMPLEMENTATION_SOURCE = "fmi2_loader.c", "fmi2_python.c"
+REMOTE_SOURCE, SERVER_SOURCE = "fmi2_remote.c", "fmu_server.c"  # out of process: the host's side, the model's
 IMPLEMENTATION = "fmi2_python.so"
+SERVER = "fmu_server"
 PYTHONFMU_LIBRARY = "pythonfmu-export.so"
 RUNTIME_FILE = "python-runtime.txt"
 PACKAGES = ("numpy", "piqp")  # what the models import beyond the standard library
@@ -83,33 +85,93 @@ def has_native_layer(resources: str | None) -> bool:
     return (Path(resources).parent / "binaries" / NATIVE_PLATFORM / IMPLEMENTATION).is_file()
 
 
-def compile_native_layer(native: Path, workdir: Path, quiet: bool) -> tuple[Path, Path] | None:
-    """Compile the loader and the FMI-to-Python layer for linux64, if a C compiler exists.
+# The native layer as the wheel ships it (setup.py compiles it when the wheel is built, so that no
+# user needs a compiler): the two libraries and a record of the sources and the Python they were
+# built from. A checkout has none and compiles the layer at the FMUs' build.
+PREBUILT = Path(__file__).resolve().parent / "native" / "prebuilt" / NATIVE_PLATFORM
+PREBUILT_RECORD = "built-from.txt"
+NATIVE_SOURCES = (LOADER_SOURCE, IMPLEMENTATION_SOURCE, REMOTE_SOURCE, SERVER_SOURCE, "fmi2_remote.h",
+                  "fmu_channel.h", "percent_escape.h")
+NativeLayer = tuple  # (loader, implementation, server): three files of one build
 
-    Without one the FMUs keep pythonfmu's own binary: they then need a Python host, report
-    refusals as fmi2Fatal, and may abort at exit (the reasons at the top of this module).
-    """
+
+def native_sources_digest(native: Path | None = None) -> str:
+    """What a prebuilt layer must have been built from: its sources and this Python's minor version
+    (fmi2_python.c uses the full C API of the version it is compiled for)."""
+    import hashlib
+    native = native or PREBUILT.parent.parent
+    h = hashlib.sha256(f"python {sys.version_info.major}.{sys.version_info.minor}\n".encode())
+    for name in NATIVE_SOURCES:
+        h.update(name.encode() + b"\0" + (native / name).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def prebuilt_native_layer(native: Path | None = None) -> NativeLayer | None:
+    """The wheel's prebuilt loader, layer and model process, when they were built from these
+    sources for this Python."""
+    files = (PREBUILT / "loader.so", PREBUILT / IMPLEMENTATION, PREBUILT / SERVER)
+    try:
+        recorded = (PREBUILT / PREBUILT_RECORD).read_text().split()
+    except OSError:
+        return None
+    if sysconfig.get_platform() != "linux-x86_64" or not all(f.is_file() for f in files):
+        return None
+    return files if recorded[:1] == [native_sources_digest(native)] else None
+
+
+def _compiler_and_headers() -> tuple[str, Path, Path] | None:
     import fmpy
-
     if sysconfig.get_platform() != "linux-x86_64":
         return None
     compiler = shutil.which("cc") or shutil.which("gcc")
     headers = Path(fmpy.__file__).parent / "c-code"
     python_headers = Path(sysconfig.get_paths()["include"])
     if compiler is None or not (headers / "fmi2Functions.h").is_file() or not (python_headers / "Python.h").is_file():
-        if not quiet:
-            print("build_fmus: no C compiler or Python headers: the FMUs keep pythonfmu's binary "
-                  "(Python hosts only, refusals as fmi2Fatal)", file=sys.stderr)
         return None
-    flags = ["-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", f"-I{headers}"]
-    loader, implementation = workdir / "loader.so", workdir / IMPLEMENTATION
+    return compiler, headers, python_headers
+
+
+def native_layer_available(native: Path | None = None) -> bool:
+    """Whether this install can give the FMUs the native layer: prebuilt, or compiled here."""
+    return prebuilt_native_layer(native) is not None or _compiler_and_headers() is not None
+
+
+_said_no_native_layer: list = []
+
+
+def native_layer(native: Path, workdir: Path, quiet: bool) -> NativeLayer | None:
+    """The loader and the FMI-to-Python layer for linux64: the wheel's prebuilt ones, else compiled
+    here. Without either the FMUs keep pythonfmu's own binary (Python hosts only, refusals as
+    fmi2Fatal, the reasons at the top of this module), which is said once per process, and the
+    build stamp records it, so that they are built again once the layer can be had."""
+    prebuilt = prebuilt_native_layer(native)
+    if prebuilt is not None:
+        return prebuilt
+    found = _compiler_and_headers()
+    if found is None:
+        if not _said_no_native_layer and sysconfig.get_platform() == "linux-x86_64":
+            _said_no_native_layer.append(True)
+            print("build_fmus: no prebuilt native layer for this Python and no C compiler with the Python headers: "
+                  "the FMUs keep pythonfmu's binary (Python hosts only, refusals as fmi2Fatal) and are built again "
+                  "once the layer can be had", file=sys.stderr)
+        return None
+    return compile_native_layer(native, workdir, *found)
+
+
+def compile_native_layer(native: Path, workdir: Path, compiler: str, headers: Path,
+                         python_headers: Path) -> NativeLayer:
+    """Compile the loader (with the host's side of out of process), the FMI-to-Python layer and
+    the model process into ``workdir`` (setup.py does the same for the wheel)."""
+    loader, implementation, server = workdir / "loader.so", workdir / IMPLEMENTATION, workdir / SERVER
+    common = ["-O2", "-Wall", f"-I{headers}", f"-I{native}"]
     # The loader must export the fmi2 functions: it is built without -fvisibility=hidden.
-    subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}",
-                    f'-DIMPLEMENTATION="{IMPLEMENTATION}"', str(native / LOADER_SOURCE), "-o", str(loader), "-ldl", "-pthread"],
+    subprocess.run([compiler, "-shared", "-fPIC", *common, f'-DIMPLEMENTATION="{IMPLEMENTATION}"',
+                    str(native / LOADER_SOURCE), str(native / REMOTE_SOURCE), "-o", str(loader), "-ldl", "-pthread"],
                    check=True)
-    subprocess.run([compiler, *flags, f"-I{python_headers}", str(native / IMPLEMENTATION_SOURCE), "-o",
-                    str(implementation)], check=True)
-    return loader, implementation
+    subprocess.run([compiler, "-shared", "-fPIC", "-fvisibility=hidden", *common, f"-I{python_headers}",
+                    str(native / IMPLEMENTATION_SOURCE), "-o", str(implementation)], check=True)
+    subprocess.run([compiler, *common, str(native / SERVER_SOURCE), "-o", str(server), "-ldl", "-pthread"], check=True)
+    return loader, implementation, server
 
 
 def python_runtime() -> str:
@@ -141,9 +203,9 @@ def python_runtime() -> str:
     return "\n".join(lines) + "\n"
 
 
-def install_native_layer(fmu: Path, model_identifier: str, loader: Path, implementation: Path) -> None:
-    """The loader becomes the FMU's linux64 binary with the layer beside it, in place of
-    pythonfmu's library; the runtime record goes into resources/."""
+def install_native_layer(fmu: Path, model_identifier: str, loader: Path, implementation: Path, server: Path) -> None:
+    """The loader becomes the FMU's linux64 binary with the layer and the model process beside it,
+    in place of pythonfmu's library; the runtime record goes into resources/."""
     binary = f"binaries/{NATIVE_PLATFORM}/{model_identifier}.so"
     dropped = f"binaries/{NATIVE_PLATFORM}/{PYTHONFMU_LIBRARY}"
     staged = fmu.with_suffix(".tmp")
@@ -152,15 +214,16 @@ def install_native_layer(fmu: Path, model_identifier: str, loader: Path, impleme
             if item.filename == binary:
                 new.write(loader, binary)
                 new.write(implementation, f"binaries/{NATIVE_PLATFORM}/{IMPLEMENTATION}")
+                new.write(server, f"binaries/{NATIVE_PLATFORM}/{SERVER}")  # its mode bits stay in the zip
             elif item.filename != dropped and item.filename != f"resources/{RUNTIME_FILE}":
                 new.writestr(item, old.read(item))
         new.writestr(f"resources/{RUNTIME_FILE}", python_runtime())
     staged.replace(fmu)
 
 
-def add_bytecode(fmu: Path) -> None:
+def add_bytecode(fmu: Path, under: str = "resources/") -> None:
     """Each Python file under resources/ compiled beside it (``__pycache__``, this interpreter's
-    tag), as hash-checked bytecode: unpacked anew into a temporary folder by each host process,
+    tag), as hash-checked bytecode (``under``: only below that folder): unpacked anew into a temporary folder by each host process,
     the FMU's modules were compiled from source at every start (40 ms of a process's start here).
     A host of another Python version ignores the files; a source that differs from the one
     compiled is compiled again (the hash is checked at import)."""
@@ -173,7 +236,7 @@ def add_bytecode(fmu: Path) -> None:
         for item in old.infolist():
             data = old.read(item)
             new.writestr(item, data)
-            if item.filename.startswith("resources/") and item.filename.endswith(".py"):
+            if item.filename.startswith(under) and item.filename.endswith(".py"):
                 source = Path(tmp) / Path(item.filename).name
                 source.write_bytes(data)
                 compiled = Path(tmp) / "compiled.pyc"

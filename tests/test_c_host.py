@@ -154,27 +154,32 @@ def other_minor_python():
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
-def test_a_python_host_without_the_packages_finds_them_and_refuses_what_cannot_share_a_process(unpacked):
+def test_a_python_host_without_the_packages_finds_them_and_what_cannot_share_a_process_runs_out_of_it(unpacked):
     md = read_model_description(str(fmu_path("Plant")))
     args = [str(PY_HOST), str(unpacked["Plant"]), md.coSimulation.modelIdentifier, md.guid]
+    mine = f"{sys.version_info.major}.{sys.version_info.minor}"
     # -I -S: no site-packages, so no numpy or piqp of the host's own (as in OMSimulator's venv)
     bare = subprocess.run([sys.executable, "-I", "-S", *args], capture_output=True, text=True, timeout=120)
     assert bare.returncode == 0 and bare.stdout.strip() == "ok", bare.stderr
+    assert f"[mode] in process, in the host's Python {mine}" in bare.stderr
+    # another numpy already imported cannot share the process: the model runs in a process of its own
     fake = subprocess.run([sys.executable, "-I", "-S", *args, "--fake-numpy", "1.0.0"], capture_output=True,
                           text=True, timeout=120)
     import numpy
-    assert fake.returncode == 1
-    assert f"has imported numpy 1.0.0, and this FMU was built with numpy {numpy.__version__}" in fake.stderr
+    assert fake.returncode == 0 and fake.stdout.strip() == "ok", fake.stderr
+    assert (f"[mode] out of process: the host process has imported numpy 1.0.0, and this FMU was built with numpy "
+            f"{numpy.__version__}") in fake.stderr
     # --check-runtime --host-python says what happens, because it makes it happen
     check = [sys.executable, str(ROOT / "build_fmus.py"), "--check-runtime", str(fmu_path("Plant")), "--host-python"]
     said = subprocess.run([*check, sys.executable], capture_output=True, text=True, timeout=300)
-    assert said.returncode == 0 and "runs in the Python host" in said.stdout, said.stdout + said.stderr
+    assert said.returncode == 0 and f"runs in the Python host {sys.executable}: in process" in said.stdout, \
+        said.stdout + said.stderr
     other, version = other_minor_python()
     if other is None:
         pytest.skip("no Python of another minor version on this machine")
-    wrong = subprocess.run([other, "-I", "-S", *args], capture_output=True, text=True, timeout=120)
-    mine = f"{sys.version_info.major}.{sys.version_info.minor}"
-    assert wrong.returncode == 1
-    assert f"built for Python {mine}, and the host process runs Python {version}" in wrong.stderr
+    there = subprocess.run([other, "-I", "-S", *args], capture_output=True, text=True, timeout=120)
+    assert there.returncode == 0 and there.stdout.strip() == "ok", there.stderr
+    way = f"out of process: the host runs Python {version}, and this FMU's model runs in Python {mine}"
+    assert f"[mode] {way}" in there.stderr
     said = subprocess.run([*check, other], capture_output=True, text=True, timeout=300)
-    assert said.returncode == 1 and f"built for Python {mine}, and the host process runs Python {version}" in said.stdout
+    assert said.returncode == 0 and way in said.stdout, said.stdout + said.stderr

@@ -20,6 +20,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_remote.h"
 #include "percent_escape.h"
 
 #ifndef IMPLEMENTATION
@@ -32,6 +33,11 @@ typedef fmi2Component instantiate_fn(fmi2String, fmi2String, fmi2String, const f
                                      fmi2Boolean);
 
 static void *implementation;
+/* 1: every instance of this FMU in this process runs out of process (fmi2_remote.c): the host's
+ * Python cannot run the model (another minor version, or another version of a package the model
+ * needs already imported), or FMU_OUT_OF_PROCESS=1 asks for it. */
+static int remote_mode;
+static char mode[1200] = "not loaded yet";
 
 /* --- helpers -------------------------------------------------------------------------------------- */
 
@@ -101,7 +107,10 @@ static int whoami(char *folder, size_t nf, char *stem, size_t ns)
 }
 
 typedef struct {
-    char version[32], library[4096], home[4096], paths[16384], packages[1024], versions[1024];
+    char version[32], library[8192], home[4096], paths[16384], packages[1024], versions[1024];
+    /* A self-contained FMU's runtime (bundle=<folder under resources>): its libpython, the
+     * libraries to load before it, and its module search path, each relative to the bundle. */
+    char bundle[4096], bundle_library[1024], preloads[8192], bundle_paths[8192];
 } Runtime;
 typedef int host_paths_fn(const char *paths, const char *versions, char *err, size_t n);
 
@@ -127,12 +136,32 @@ static void read_runtime(const char *resources, Runtime *rt)
                 size_t used = strlen(rt->versions);
                 snprintf(rt->versions + used, sizeof rt->versions - used, "%s%s", used ? " " : "", value);
             }
+            else if (!strcmp(key, "bundle")) snprintf(rt->bundle, sizeof rt->bundle, "%s/%s", resources, value);
+            else if (!strcmp(key, "bundle_library")) snprintf(rt->bundle_library, sizeof rt->bundle_library, "%s", value);
+            else if (!strcmp(key, "preload") || !strcmp(key, "bundle_path")) {
+                char *list = key[0] == 'p' ? rt->preloads : rt->bundle_paths;
+                size_t size = key[0] == 'p' ? sizeof rt->preloads : sizeof rt->bundle_paths;
+                size_t used = strlen(list);
+                snprintf(list + used, size - used, "%s%s", used ? ":" : "", value);
+            }
             else if (!strcmp(key, "path")) {
                 size_t used = strlen(rt->paths);
                 snprintf(rt->paths + used, sizeof rt->paths - used, "%s%s", used ? ":" : "", value);
             }
         }
         fclose(f);
+    }
+    if (rt->bundle[0]) {
+        /* The bundle's search path, absolute: where the model's packages are in any host. */
+        char relative[sizeof rt->bundle_paths], *save = NULL;
+        snprintf(relative, sizeof relative, "%s", rt->bundle_paths);
+        rt->bundle_paths[0] = '\0';
+        for (char *p = strtok_r(relative, ":", &save); p; p = strtok_r(NULL, ":", &save)) {
+            size_t used = strlen(rt->bundle_paths);
+            snprintf(rt->bundle_paths + used, sizeof rt->bundle_paths - used, "%s%s/%s", used ? ":" : "",
+                     rt->bundle, p);
+        }
+        snprintf(rt->paths, sizeof rt->paths, "%s", rt->bundle_paths);
     }
     const char *v;
     if ((v = getenv("FMU_PYTHON_LIBRARY")) && *v) snprintf(rt->library, sizeof rt->library, "%s", v);
@@ -169,11 +198,35 @@ static const char *load(const char *resources, const char *folder, Runtime *rt, 
         minor_version(rt->version, mine, sizeof mine);
         minor_version(host_version ? host_version() : "", theirs, sizeof theirs);
         if (mine[0] && strcmp(mine, theirs) != 0) {
-            snprintf(why, n, "this FMU's native layer is built for Python %s, and the host process runs "
-                     "Python %s: run it in a Python %s host, or in a host that is not Python (it then "
-                     "loads its own Python %s)", mine, theirs[0] ? theirs : "of an unknown version", mine, mine);
-            return why;
+            snprintf(mode, sizeof mode, "out of process: the host runs Python %s, and this FMU's model runs in "
+                     "Python %s", theirs[0] ? theirs : "of an unknown version", mine);
+            remote_mode = 1;
+            return NULL;
         }
+    }
+    const char *asked = getenv("FMU_OUT_OF_PROCESS");
+    if (asked && !strcmp(asked, "1")) {
+        snprintf(mode, sizeof mode, "out of process: asked for (FMU_OUT_OF_PROCESS=1)");
+        remote_mode = 1;
+        return NULL;
+    }
+    /* A self-contained FMU in a process without Python starts its own runtime, unless the user
+     * named another libpython (FMU_PYTHON_LIBRARY). */
+    const char *named = getenv("FMU_PYTHON_LIBRARY");
+    int bundled = !hosted && rt->bundle[0] && !(named && *named);
+    if (bundled) {
+        char file[4096 + 1024 + 2], list[sizeof rt->preloads], *save = NULL;
+        snprintf(list, sizeof list, "%s", rt->preloads);
+        for (char *p = strtok_r(list, ":", &save); p; p = strtok_r(NULL, ":", &save)) {
+            snprintf(file, sizeof file, "%s/%s", rt->bundle, p);
+            if (!dlopen(file, RTLD_NOW | RTLD_GLOBAL)) {
+                snprintf(why, n, "this FMU's own Python runtime is incomplete: cannot load %s (%s); "
+                         "build the FMU again (build_fmus.py --self-contained)", p, dlerror());
+                return why;
+            }
+        }
+        snprintf(rt->library, sizeof rt->library, "%s/%s", rt->bundle, rt->bundle_library);
+        snprintf(rt->home, sizeof rt->home, "%s", rt->bundle);
     }
     if (!hosted) {
         if (!rt->library[0]) {
@@ -198,11 +251,17 @@ static const char *load(const char *resources, const char *folder, Runtime *rt, 
         snprintf(why, n, "cannot load %s beside this FMU's binary: %s", IMPLEMENTATION, dlerror());
         return why;
     }
-    start_fn *start = (start_fn *)dlsym(lib, "fmu_python_start");
+    const char *starter = bundled ? "fmu_python_start_isolated" : "fmu_python_start";
+    start_fn *start = (start_fn *)dlsym(lib, starter);
     char err[2048] = "";
     if (!start || start(rt->home, hosted ? NULL : rt->paths, err, sizeof err) != 0) {
+        if (bundled) {
+            snprintf(why, n, "this FMU's own Python runtime (%s) did not start: %s; build the FMU again "
+                     "(build_fmus.py --self-contained)", rt->bundle, start ? err : starter);
+            return why;
+        }
         snprintf(why, n, "%s. This machine needs Python %s (home %s) with the packages %s; "
-                 "FMU_PYTHON_HOME and FMU_PYTHON_PATH point elsewhere", start ? err : "fmu_python_start missing",
+                 "FMU_PYTHON_HOME and FMU_PYTHON_PATH point elsewhere", start ? err : starter,
                  rt->version, rt->home, rt->packages[0] ? rt->packages : "it imports");
         return why;
     }
@@ -210,10 +269,20 @@ static const char *load(const char *resources, const char *folder, Runtime *rt, 
         /* A Python host: the packages it lacks come from the recorded folders, after its own path;
          * one it has imported in another version is refused (two versions cannot share a process). */
         host_paths_fn *extend = (host_paths_fn *)dlsym(lib, "fmu_python_host_paths");
-        if (!extend || extend(rt->paths, rt->versions, err, sizeof err) != 0) {
-            snprintf(why, n, "%s", extend ? err : "fmu_python_host_paths missing");
+        if (!extend) {
+            snprintf(why, n, "fmu_python_host_paths missing in %s", IMPLEMENTATION);
             return why;
         }
+        if (extend(rt->paths, rt->versions, err, sizeof err) != 0) {
+            snprintf(mode, sizeof mode, "out of process: %s", err);
+            remote_mode = 1;
+            return NULL;
+        }
+        snprintf(mode, sizeof mode, "in process, in the host's Python %s", rt->version);
+    } else if (bundled) {
+        snprintf(mode, sizeof mode, "in process, on the FMU's own Python %s runtime (resources/python)", rt->version);
+    } else {
+        snprintf(mode, sizeof mode, "in process, on Python %s from %.1000s", rt->version, rt->library);
     }
     implementation = lib;
     return NULL;
@@ -254,7 +323,6 @@ static pthread_mutex_t first_load = PTHREAD_MUTEX_INITIALIZER;
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    (void)loggingOn;
     if (!functions)
         return NULL;
     if (type != fmi2CoSimulation) {
@@ -282,7 +350,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
         free(resources);
         return NULL;
     }
-    if (!implementation) {
+    if (!implementation && !remote_mode) {
         static Runtime rt;
         memset(&rt, 0, sizeof rt);
         const char *failed = load(resources, folder, &rt, why, sizeof why);
@@ -295,6 +363,20 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
         }
     }
     pthread_mutex_unlock(&first_load);
+    if (remote_mode) {
+        if (loggingOn && functions->logger) {
+            char *said = percent_escaped(mode);
+            if (said)
+                functions->logger(functions->componentEnvironment, name, fmi2OK, "logAll", "%s runs %s", stem, said);
+            free(said);
+        }
+        char binary[4096 + 300];
+        snprintf(binary, sizeof binary, "%s/%s.so", folder, stem);
+        fmi2Component c = remote_instantiate(folder, binary, name, guid, resourceLocation, functions, visible,
+                                             loggingOn);
+        free(resources);
+        return c;
+    }
     instantiate_fn *make = (instantiate_fn *)dlsym(implementation, "fmu_python_instantiate");
     fmi2Component c = make ? make(name, resources, stem, functions, visible) : NULL;
     free(resources);
@@ -305,6 +387,19 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
 #define FORWARD(fn, params, args)                                    \
     fmi2Status fn params                                             \
     {                                                                \
+        if (remote_mode)                                             \
+            return c ? remote_##fn args : fmi2Error;                 \
+        static fn##TYPE *f;                                          \
+        if (!f)                                                      \
+            f = REAL(fn);                                            \
+        return f && c ? f args : fmi2Error;                          \
+    }
+/* What these FMUs do not offer: out of process, the model's layer says so in its own words. */
+#define UNOFFERED(fn, which, params, args)                           \
+    fmi2Status fn params                                             \
+    {                                                                \
+        if (remote_mode)                                             \
+            return c ? remote_unsupported(c, which) : fmi2Error;     \
         static fn##TYPE *f;                                          \
         if (!f)                                                      \
             f = REAL(fn);                                            \
@@ -313,9 +408,25 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
 
 void fmi2FreeInstance(fmi2Component c)
 {
+    if (remote_mode) {
+        remote_fmi2FreeInstance(c);
+        return;
+    }
     fmi2FreeInstanceTYPE *f = REAL(fmi2FreeInstance);
     if (f && c)
         f(c);
+}
+
+/* How this FMU's instances run in this process, in words (build_fmus.py --check-runtime). */
+__attribute__((visibility("default"))) const char *fmu_runtime_mode(void) { return mode; }
+
+/* The value store of an in-process instance, for the model process of an FMU run out of process. */
+__attribute__((visibility("default"))) int fmu_loader_store(fmi2Component c, size_t *nvr, const char **kinds,
+                                                            const double **reals, const int **ints)
+{
+    typedef int store_fn(fmi2Component, size_t *, const char **, const double **, const int **);
+    store_fn *f = implementation ? (store_fn *)dlsym(implementation, "fmu_python_store") : NULL;
+    return f && !remote_mode ? f(c, nvr, kinds, reals, ints) : -1;
 }
 
 FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
@@ -333,19 +444,19 @@ FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, 
 FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v))
 FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))
 FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
-FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
-FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), (c, b, n, s))
-FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
-                                       const fmi2ValueReference k[], size_t nk, const fmi2Real dk[],
-                                       fmi2Real du[]), (c, u, nu, k, nk, dk, du))
-FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                      const fmi2Integer order[], const fmi2Real v[]), (c, vr, n, order, v))
-FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                       const fmi2Integer order[], fmi2Real v[]), (c, vr, n, order, v))
+UNOFFERED(fmi2GetFMUstate, 0, (fmi2Component c, fmi2FMUstate *s), (c, s))
+UNOFFERED(fmi2SetFMUstate, 1, (fmi2Component c, fmi2FMUstate s), (c, s))
+UNOFFERED(fmi2FreeFMUstate, 2, (fmi2Component c, fmi2FMUstate *s), (c, s))
+UNOFFERED(fmi2SerializedFMUstateSize, 3, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
+UNOFFERED(fmi2SerializeFMUstate, 4, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))
+UNOFFERED(fmi2DeSerializeFMUstate, 5, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), (c, b, n, s))
+UNOFFERED(fmi2GetDirectionalDerivative, 6, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                            const fmi2ValueReference k[], size_t nk, const fmi2Real dk[],
+                                            fmi2Real du[]), (c, u, nu, k, nk, dk, du))
+UNOFFERED(fmi2SetRealInputDerivatives, 7, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                           const fmi2Integer order[], const fmi2Real v[]), (c, vr, n, order, v))
+UNOFFERED(fmi2GetRealOutputDerivatives, 8, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                            const fmi2Integer order[], fmi2Real v[]), (c, vr, n, order, v))
 FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior), (c, t, h, noPrior))
 FORWARD(fmi2CancelStep, (fmi2Component c), (c))
 FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))

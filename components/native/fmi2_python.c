@@ -178,6 +178,28 @@ EXPORT int fmu_python_host_paths(const char *paths, const char *versions, char *
     return failed ? -1 : 0;
 }
 
+/* Py_InitializeFromConfig with what both starts share: the host's signals stay the host's, and the
+ * GIL is released at the end (every FMI call takes it). 0, or -1 with the reason in err. */
+static int start_with(PyConfig *config, const char *home, char *err, size_t n)
+{
+    config->install_signal_handlers = 0;
+    config->parse_argv = 0;
+    config->buffered_stdio = 0;
+    PyStatus status = PyStatus_Ok();
+    if (home && *home)
+        status = PyConfig_SetBytesString(config, &config->home, home);
+    if (!PyStatus_Exception(status))
+        status = Py_InitializeFromConfig(config);
+    PyConfig_Clear(config);
+    if (PyStatus_Exception(status)) {
+        snprintf(err, n, "Python did not start with home '%s': %s%s%s", home ? home : "",
+                 status.func ? status.func : "", status.func ? ": " : "",
+                 status.err_msg ? status.err_msg : "unknown error");
+        return -1;
+    }
+    return 0;
+}
+
 /* 0 when an interpreter runs (already, or started here); else -1 with the reason in err. */
 EXPORT int fmu_python_start(const char *home, const char *paths, char *err, size_t n)
 {
@@ -185,23 +207,53 @@ EXPORT int fmu_python_start(const char *home, const char *paths, char *err, size
         return 0;
     PyConfig config;
     PyConfig_InitPythonConfig(&config);
-    config.install_signal_handlers = 0;  /* the host's signals stay the host's */
-    config.parse_argv = 0;
-    config.buffered_stdio = 0;
-    PyStatus status = PyStatus_Ok();
-    if (home && *home)
-        status = PyConfig_SetBytesString(&config, &config.home, home);
-    if (!PyStatus_Exception(status))
-        status = Py_InitializeFromConfig(&config);
-    PyConfig_Clear(&config);
-    if (PyStatus_Exception(status)) {
-        snprintf(err, n, "Python did not start with home '%s': %s%s%s", home ? home : "",
-                 status.func ? status.func : "", status.func ? ": " : "",
-                 status.err_msg ? status.err_msg : "unknown error");
+    if (start_with(&config, home, err, n) != 0)
         return -1;
-    }
     prepend_paths(paths);
     PyEval_SaveThread(); /* release the GIL: every FMI call takes it */
+    return 0;
+}
+
+/* A self-contained FMU's own runtime (resources/python, docs/interop.md "Self-contained FMUs"):
+ * Python isolated from the machine. Its module search path is the bundle's folders alone
+ * (search_paths, ':'-separated); PYTHONHOME, PYTHONPATH, the user site and site-packages are not
+ * read; UTF-8 mode whatever the host's locale, which Python leaves as the host set it. */
+EXPORT int fmu_python_start_isolated(const char *home, const char *search_paths, char *err, size_t n)
+{
+    if (Py_IsInitialized())
+        return 0;
+    PyPreConfig pre;
+    PyPreConfig_InitIsolatedConfig(&pre);
+    pre.utf8_mode = 1;
+    PyStatus status = Py_PreInitialize(&pre);
+    if (PyStatus_Exception(status)) {
+        snprintf(err, n, "Python did not pre-initialize: %s", status.err_msg ? status.err_msg : "unknown error");
+        return -1;
+    }
+    PyConfig config;
+    PyConfig_InitIsolatedConfig(&config);
+    config.site_import = 0;
+    config.write_bytecode = 0; /* the bundle carries its bytecode; the host's folder stays as unpacked */
+    config.module_search_paths_set = 1;
+    char program[4096 + 32];
+    snprintf(program, sizeof program, "%s/bin/python3", home); /* no such file: no pyvenv.cfg is looked up beside the host */
+    status = PyConfig_SetBytesString(&config, &config.program_name, program);
+    char *copy = strdup(search_paths ? search_paths : ""), *save = NULL;
+    for (char *p = copy ? strtok_r(copy, ":", &save) : NULL; p && !PyStatus_Exception(status);
+         p = strtok_r(NULL, ":", &save)) {
+        wchar_t *wide = Py_DecodeLocale(p, NULL);
+        status = wide ? PyWideStringList_Append(&config.module_search_paths, wide) : PyStatus_NoMemory();
+        PyMem_RawFree(wide);
+    }
+    free(copy);
+    if (PyStatus_Exception(status)) {
+        PyConfig_Clear(&config);
+        snprintf(err, n, "Python's configuration failed: %s", status.err_msg ? status.err_msg : "unknown error");
+        return -1;
+    }
+    if (start_with(&config, home, err, n) != 0)
+        return -1;
+    PyEval_SaveThread();
     return 0;
 }
 
@@ -1189,3 +1241,19 @@ EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, 
 }
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
 { (void)k; return c && v ? fmi2Discard : fmi2Error; }
+
+/* The value store of an instance, for the model process of an FMU run out of process
+ * (fmu_server.c): it copies the store to the host after every call, so that the host's fmi2Get*
+ * read it there. 0 and *nvr = 0 for a slave without a layout. */
+EXPORT int fmu_python_store(fmi2Component c, size_t *nvr, const char **kinds, const double **reals,
+                            const int **ints)
+{
+    Instance *inst = (Instance *)c;
+    if (!inst || !nvr)
+        return -1;
+    *nvr = (size_t)inst->nvr;
+    *kinds = inst->kinds;
+    *reals = inst->reals;
+    *ints = inst->ints;
+    return 0;
+}

@@ -2,13 +2,15 @@
 --check-runtime --host-python PATH`` runs it in that Python to say what a Python host does with
 the FMUs; the tests run it with ``python -I -S`` (no site-packages, as OMSimulator's venv has them).
 
-    python py_host.py DIR MODEL_ID GUID [--import MODULE ...] [--fake-numpy VERSION]
+    python py_host.py DIR MODEL_ID GUID [--import MODULE ...] [--fake-numpy VERSION] [--dump-modules FILE]
 
 Instantiates the unpacked FMU in DIR, initialises it and takes 10 steps of 0.01 s; prints the FMU's
 log on stderr and "ok" on stdout; exit 0 if every call succeeded, 1 if the instance was refused
 (NULL) or a call failed. ``--import`` first imports a module of the host's own (as fmpy imports
 numpy); ``--fake-numpy`` puts a module named numpy of that version into sys.modules, as a host
-that has imported another numpy would have it.
+that has imported another numpy would have it. ``--dump-modules`` writes, after the run, what the
+process imported and mapped as JSON (``modules``: [name, file]; ``libraries``: the shared objects in
+/proc/self/maps): build_fmus.py --self-contained measures with it what an FMU's bundle must hold.
 """
 import ctypes
 import sys
@@ -57,6 +59,9 @@ def main(argv):
         print("refused", file=sys.stderr)
         return 1
     c = ctypes.c_void_p(c)
+    if hasattr(fmu, "fmu_runtime_mode"):  # how the FMU runs here, in its own words (--check-runtime)
+        fmu.fmu_runtime_mode.restype = ctypes.c_char_p
+        print(f"[mode] {fmu.fmu_runtime_mode().decode()}", file=sys.stderr)
     fmu.fmi2SetupExperiment.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double,
                                         ctypes.c_int, ctypes.c_double]
     fmu.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
@@ -69,6 +74,14 @@ def main(argv):
             return 1
     fmu.fmi2Terminate(c)
     fmu.fmi2FreeInstance(c)
+    if "--dump-modules" in argv:
+        import json
+        with open("/proc/self/maps") as maps:
+            libraries = sorted({line.split(None, 5)[5].strip() for line in maps
+                                if len(line.split(None, 5)) == 6 and ".so" in line.split(None, 5)[5]})
+        modules = sorted((name, getattr(module, "__file__", None)) for name, module in list(sys.modules.items()))
+        with open(argv[argv.index("--dump-modules") + 1], "w") as out:
+            json.dump({"modules": modules, "libraries": libraries}, out)
     print("ok")
     return 0
 
