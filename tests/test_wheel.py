@@ -79,3 +79,33 @@ def test_the_wheel_runs_everything_from_an_empty_folder(installed):
     # nothing of the above wrote into site-packages
     after = _files(installed["site"])
     assert after == installed["before"], sorted(set(after.items()) ^ set(installed["before"].items()))[:10]
+
+
+def test_the_wheel_needs_no_compiler_for_its_fmus_the_stepper_or_self_contained_fmus(wheel_venv, tmp_path):
+    """The wheel as pip builds it carries the native layer and the C stepper compiled: with no
+    cc, gcc or c99 on PATH (only the venv's own bin), the examples, a run and self-contained FMUs
+    work with not a word of warning, the FMUs carry the native layer and the C stepper steps."""
+    py = wheel_venv["python"]
+    env = {**wheel_venv["env"], "PATH": str(Path(py).parent), "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    work = tmp_path / "work"
+    work.mkdir()
+    tools = _run([py, "-c", "import shutil; print([shutil.which(t) for t in ('cc', 'gcc', 'c99')])"], work, env)
+    assert tools.stdout.strip() == "[None, None, None]"
+    _run([py, "-m", "auv_study", "examples", "-o", "ex"], work, env)
+    run = _run([py, "-m", "orchestrator", "run", "ex/scenario3.json", "--stop-time", "5", "-o", "s3.csv", "-q"], work,
+               env)
+    said = [line for line in run.stderr.splitlines() if not line.startswith("building ")]
+    assert said == [], run.stderr  # no fallback said: nothing fell back
+    stamp = json.loads((tmp_path / "cache" / "auv-heading-cosim" / "fmus" / ".build-stamp.json").read_text())
+    assert {entry["binary"] for entry in stamp.values()} == {"native"}, stamp
+    stepper = _run([py, "-c", "from orchestrator.master import stepper; lib = stepper.library(); "
+                              "print(lib is not None and '/prebuilt/' in lib._name)"], work, env)
+    assert stepper.stdout.strip() == "True", stepper.stdout + stepper.stderr
+    built = _run([py, "-m", "build_fmus", "--self-contained", "--dest", "sc", "Plant"], work, env)
+    assert "self-contained" in built.stderr and "no C compiler" not in built.stderr, built.stderr
+    check = _run([py, "-m", "build_fmus", "--check-runtime", "sc/Plant.fmu"], work, env)
+    assert "on its own Python" in check.stdout, check.stdout
+    # the self-contained plant runs in fmpy in this venv, as any FMU does
+    same = _run([py, "-c", "from fmpy import simulate_fmu; r = simulate_fmu('sc/Plant.fmu', stop_time=1, "
+                           "start_values={'delta_cmd': 0.1}); print(float(r['psi'][-1]))"], work, env)
+    assert float(same.stdout.strip()) != 0.0

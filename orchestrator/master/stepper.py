@@ -6,7 +6,8 @@ functions, components and ctypes arrays the Python loop uses (``ComponentStep``)
 makes the same calls in the same order: the results are identical, bit for bit
 (tests/test_stepper.py runs both).
 
-The library is compiled at first use with the machine's C compiler into the user's cache
+The wheel carries the library compiled (setup.py); elsewhere it is compiled at first use with the
+machine's C compiler into the user's cache
 (``$XDG_CACHE_HOME/orchestrator`` or ``~/.cache/orchestrator``; a temporary folder where that is
 not writable), named by the source's hash, so a changed source builds anew and concurrent
 processes never see a half-written file. Without a compiler, or with ``ORCHESTRATOR_STEPPER=python``
@@ -15,17 +16,14 @@ in the environment, the Python loop runs.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import shutil
-import subprocess
-import sysconfig
+import sys
 import tempfile
 from pathlib import Path
 
 from .slave import FmiCallFailed
+from .stepper_build import PREBUILT, SOURCE, compile_to, library_name
 
-SOURCE = Path(__file__).with_name("stepper.c")
 MAX_READS = 3
 ENVIRONMENT = "ORCHESTRATOR_STEPPER"  # "python": the Python loop; anything else: C where it builds
 
@@ -60,35 +58,19 @@ def cache_folder() -> Path:
     return Path(base) / "orchestrator"
 
 
-def _compile(target: Path) -> bool:
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        return False
-    target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.with_name(f".{target.name}.{os.getpid()}.partial")
-    try:
-        subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", str(SOURCE), "-o", str(partial)],
-                       check=True, capture_output=True, timeout=120)
-        os.replace(partial, target)  # atomic: another process sees the whole library or none
-        return True
-    except (OSError, subprocess.SubprocessError):
-        partial.unlink(missing_ok=True)
-        return False
-
-
 def library():
-    """The compiled stepper.c, or None (no compiler, or the Python loop was asked for)."""
+    """The compiled stepper.c, or None (no compiler, or the Python loop was asked for): the wheel's
+    prebuilt one, else one compiled here at first use into the user's cache."""
     if os.environ.get(ENVIRONMENT, "").strip().lower() == "python":
         return None
     if _library:
         return _library[0]
-    digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:16]
-    name = f"stepper-{digest}-{sysconfig.get_platform()}.so"
+    name = library_name()
     lib = None
-    for folder in (cache_folder(), Path(tempfile.gettempdir()) / f"orchestrator-{os.getuid()}"):
-        path = folder / name
+    for path in (PREBUILT / name, cache_folder() / name,
+                 Path(tempfile.gettempdir()) / f"orchestrator-{os.getuid()}" / name):
         try:
-            if path.is_file() or _compile(path):
+            if path.is_file() or (path.parent != PREBUILT and compile_to(path)):
                 # PyDLL: the GIL stays held through the step. The FMUs here are Python and take it
                 # anyway; a CDLL would drop it for the call and each FMU take it back, twice a step.
                 lib = ctypes.PyDLL(str(path))
@@ -97,6 +79,9 @@ def library():
             continue
     if lib is not None:  # called with one byref(Step), no argtypes: nothing to convert
         lib.orchestrator_step.restype = ctypes.c_int
+    else:
+        print("orchestrator: no C stepper was built for this platform and no C compiler is here: the stepping "
+              "loop runs in Python (about 1.6x slower)", file=sys.stderr)
     _library.append(lib)
     return lib
 
