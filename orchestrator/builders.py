@@ -8,6 +8,8 @@ object with
     builds_into(folder: Path) -> bool, optional: whether it may build there (default: anywhere)
     outdated(folder: Path, names) -> list of those missing or older than their sources
     build(folder: Path, names, quiet: bool) -> None
+        with an optional keyword ``self_contained``: FMUs that carry their own runtime (the exports'
+        ``--self-contained``)
     portable_parameters(name, parameters) -> dict, optional: the same parameters without String
         values, for tools that pass none to an FMU (the SSP export writes those)
 
@@ -88,3 +90,20 @@ def ensure_fmus(fmus: list[Path], announce=None) -> None:
             if announce is not None:
                 announce(f"building {', '.join(stale)} into {folder}")
             b.build(folder, stale, quiet=True)
+
+
+def self_contained_copies(fmus, folder: Path) -> dict[Path, Path]:
+    """Each of ``fmus`` built anew into ``folder`` by its builder with ``self_contained=True``:
+    {original: copy}. ValueError naming the first FMU that no builder can make so."""
+    import inspect
+    copies = {}
+    for fmu in dict.fromkeys(Path(f) for f in fmus):
+        b = next((b for b in builders() if fmu.suffix == ".fmu" and fmu.stem in tuple(b.names())), None)
+        if b is None or "self_contained" not in inspect.signature(b.build).parameters:
+            raise ValueError(f"{fmu}: no FMU builder of this installation makes it self-contained (only FMUs a "
+                             f"registered builder knows can be); export without --self-contained")
+        target = folder / fmu.stem
+        target.mkdir(parents=True, exist_ok=True)
+        b.build(target, [fmu.stem], quiet=True, self_contained=True, force=True)
+        copies[fmu] = target / fmu.name
+    return copies

@@ -210,12 +210,24 @@ def cmd_recover(args) -> int:
 
 
 def _export(args, export) -> int:
+    import tempfile
     try:
         system = check(load(args.file), build=True)
         if _refused_output(args.output, [system.path] + [c.fmu for c in system.components],
                            "a zip archive (.ssp, .fmu)", b"PK"):
             return EXIT_INVALID
-        out = export(system, system.descriptions, Path(args.output))
+        with tempfile.TemporaryDirectory(prefix="orchestrator_export_") as tmp:
+            if args.self_contained:
+                from dataclasses import replace
+                from .builders import self_contained_copies
+                try:
+                    copies = self_contained_copies([c.fmu for c in system.components], Path(tmp))
+                except (ValueError, SystemExit) as err:
+                    print(f"error: {err}", file=sys.stderr)
+                    return EXIT_INVALID
+                system = check(system._derived(components=[replace(c, fmu=copies[c.fmu]) for c in system.components],
+                                               descriptions=None))
+            out = export(system, system.descriptions, Path(args.output))
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
@@ -392,11 +404,15 @@ def parser() -> argparse.ArgumentParser:
     ssp = sub.add_parser("export-ssp", help="write the system as an SSP 1.0 archive (runs in libcosim)")
     ssp.add_argument("file", help="system file (ssp/*.json)")
     ssp.add_argument("-o", "--output", required=True, metavar="SYSTEM.ssp", help="the archive to write")
+    ssp.add_argument("--self-contained", action="store_true",
+                     help="its FMUs built anew with their own Python runtime, by the builder that knows them")
     ssp.set_defaults(func=cmd_export_ssp)
 
     con = sub.add_parser("export-container", help="the whole loop as one FMU (fmu-manipulation-toolbox)")
     con.add_argument("file", help="system file (ssp/*.json)")
     con.add_argument("-o", "--output", required=True, metavar="LOOP.fmu", help="the container FMU to write")
+    con.add_argument("--self-contained", action="store_true",
+                     help="the FMUs inside built anew with their own Python runtime, by the builder that knows them")
     con.set_defaults(func=cmd_export_container)
 
     camp = sub.add_parser("campaign", help="parameter sweeps, designs of experiments, Monte Carlo (on Dask)")

@@ -232,3 +232,33 @@ def test_the_build_refuses_an_interpreter_without_a_shared_library(monkeypatch):
     said = str(refused.value)
     assert "--self-contained needs a Python built with its shared library (--enable-shared)" in said
     assert sys.executable in said and not Path("/nonexistent/never-made").exists()
+
+
+def test_export_ssp_self_contained_carries_runtimes_and_runs_as_the_plain_export(tmp_path, capsys):
+    import json as _json
+    from orchestrator.cli import main
+    scenario = ROOT / "ssp" / "scenario3.json"
+    plain, own = tmp_path / "plain.ssp", tmp_path / "own.ssp"
+    assert main(["export-ssp", str(scenario), "-o", str(plain)]) == 0
+    assert main(["export-ssp", str(scenario), "-o", str(own), "--self-contained"]) == 0
+    with zipfile.ZipFile(own) as archive:
+        inside = [n for n in archive.namelist() if n.endswith(".fmu")]
+        assert len(inside) == 4
+        for name in inside:
+            with zipfile.ZipFile(archive.open(name)) as fmu:
+                assert any(n.startswith("resources/python/lib/libpython") for n in fmu.namelist()), name
+    for archive in (plain, own):
+        assert main(["run", str(archive), "--stop-time", "5", "-q", "-o", str(archive.with_suffix(".csv"))]) == 0
+    assert plain.with_suffix(".csv").read_text() == own.with_suffix(".csv").read_text()
+    # an FMU that no builder knows cannot be made self-contained: said, naming it
+    doc = _json.loads(scenario.read_text())
+    other = tmp_path / "Stranger.fmu"
+    other.write_bytes(fmu_path("Plant").read_bytes())
+    for comp in doc["components"]:
+        comp["fmu"] = str(other if comp["name"] == "plant" else (scenario.parent / comp["fmu"]).resolve())
+    system = tmp_path / "stranger.json"
+    system.write_text(_json.dumps(doc))
+    capsys.readouterr()
+    assert main(["export-ssp", str(system), "-o", str(tmp_path / "x.ssp"), "--self-contained"]) == 2
+    assert "Stranger.fmu: no FMU builder of this installation makes it self-contained" in capsys.readouterr().err
+    assert not (tmp_path / "x.ssp").exists()
