@@ -240,3 +240,39 @@ def test_scenario3_out_of_process_equals_the_in_process_run(tmp_path):
         assert done.returncode == 0, done.stderr[-2000:]
     near, far = (tmp_path / "near.csv").read_text(), (tmp_path / "far.csv").read_text()
     assert far == near and len(near.splitlines()) == 2002
+
+
+@pytest.fixture(scope="session")
+def orchestrator_in_312(tmp_path_factory):
+    """The project installed as pip installs it (its wheel built for 3.12, its dependencies) in a
+    fresh Python 3.12 venv: about a minute and a half."""
+    python = pyenv_python("3.12")
+    if python is None:
+        pytest.skip("no Python 3.12 under pyenv on this machine")
+    folder = tmp_path_factory.mktemp("orchestrator-3.12") / "venv"
+    subprocess.run([python, "-m", "venv", str(folder)], check=True, timeout=300)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "FMU_OUT_OF_PROCESS")}
+    done = subprocess.run([folder / "bin" / "python", "-m", "pip", "install", "-q", "--disable-pip-version-check",
+                           str(ROOT)], capture_output=True, text=True, timeout=1800, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return folder / "bin" / "python", env
+
+
+def test_the_orchestrator_in_python_312_runs_scenario3_from_fmus_built_with_311(orchestrator_in_312, tmp_path):
+    python, env = orchestrator_in_312
+    theirs, ours = tmp_path / "in-3.12.csv", tmp_path / "in-3.11.csv"
+    # from an empty folder, the checkout's system file and its FMUs (built by this 3.11 session)
+    run = subprocess.run([str(python), "-m", "orchestrator", "run", str(SCENARIO3), "--no-build", "--stop-time", "20",
+                          "-q", "-o", str(theirs)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    version = subprocess.run([str(python), "-m", "orchestrator", "--version"], cwd=tmp_path, env=env,
+                             capture_output=True, text=True, timeout=120).stdout
+    assert "Python 3.12" in version, version
+    done = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(SCENARIO3), "--stop-time", "20", "-q",
+                           "-o", str(ours)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    a = np.genfromtxt(theirs, delimiter=",", names=True)
+    b = np.genfromtxt(ours, delimiter=",", names=True)
+    assert a.dtype.names == b.dtype.names and len(a) == len(b) == 2001
+    for name in b.dtype.names:
+        assert np.all(np.isfinite(b[name])) and np.max(np.abs(a[name] - b[name])) <= 1e-12, name
