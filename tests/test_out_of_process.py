@@ -276,3 +276,47 @@ def test_the_orchestrator_in_python_312_runs_scenario3_from_fmus_built_with_311(
     assert a.dtype.names == b.dtype.names and len(a) == len(b) == 2001
     for name in b.dtype.names:
         assert np.all(np.isfinite(b[name])) and np.max(np.abs(a[name] - b[name])) <= 1e-12, name
+
+
+SIMULATE_SSP = r'''
+import json, sys
+from fmpy.ssp.simulation import simulate_ssp
+result = simulate_ssp(sys.argv[1], stop_time=10.0, step_size=0.01)
+json.dump({"names": list(result.dtype.names), "rows": [[float(x) for x in r] for r in result.tolist()]},
+          open(sys.argv[2], "w"))
+'''
+
+
+@pytest.fixture(scope="module")
+def scenario3_ssp(tmp_path_factory):
+    """Scenario 3 exported as SSP (FMUs built with this Python), and fmpy's own SSP master's run of
+    it here, in process."""
+    from orchestrator.cli import main
+    tmp = tmp_path_factory.mktemp("ssp")
+    archive = tmp / "scenario3.ssp"
+    assert main(["export-ssp", str(SCENARIO3), "-o", str(archive)]) == 0
+    script = tmp / "simulate_ssp.py"
+    script.write_text(SIMULATE_SSP)
+    env = {k: v for k, v in os.environ.items() if k != "FMU_OUT_OF_PROCESS"}
+    subprocess.run([sys.executable, str(script), str(archive), str(tmp / "here.json")], check=True, env=env,
+                   timeout=600)
+    return archive, script, json.loads((tmp / "here.json").read_text())
+
+
+@pytest.mark.parametrize("minor", OTHER_PYTHONS)
+def test_fmpy_in_another_python_simulates_scenario3s_system_as_here(other_hosts, scenario3_ssp, minor, tmp_path):
+    """fmpy's SSP master (simulate_ssp) in Python 3.10/3.12/3.13 runs the exported scenario 3, its
+    four FMUs out of process: every connector's values equal the same master's run here."""
+    if minor not in other_hosts:
+        pytest.skip(f"no Python {minor} under pyenv on this machine")
+    archive, script, here = scenario3_ssp
+    out = tmp_path / "there.json"
+    run = subprocess.run([str(other_hosts[minor]), str(script), str(archive), str(out)], capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    there = json.loads(out.read_text())
+    a, b = np.array(there["rows"]), np.array(here["rows"])
+    assert there["names"] == here["names"] and a.shape == b.shape == (1001, len(here["names"]))
+    psi = here["names"].index("plant.psi")
+    assert np.ptp(b[:, psi]) > 0.1  # the loop turns the vehicle: not a comparison of zeros
+    assert np.max(np.abs(a - b)) <= 1e-12, np.max(np.abs(a - b))
