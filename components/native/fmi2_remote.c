@@ -65,15 +65,22 @@ static void say(Remote *r, fmi2Status status, const char *text)
 static void deliver_log(Remote *r)
 {
     Channel *ch = r->ch;
-    size_t at = 0;
-    while (at + 4 < ch->log_used && at < CHANNEL_LOG) {
+    size_t at = 0, used = ch->log_used < CHANNEL_LOG ? (size_t)ch->log_used : CHANNEL_LOG;
+    /* bounded by what was written: a model process that died while writing leaves no overrun */
+    while (at + 4 < used) {
         int32_t status;
         memcpy(&status, ch->log + at, 4);
         const char *category = ch->log + at + 4;
-        const char *message = category + strlen(category) + 1;
+        size_t nc = strnlen(category, used - at - 4);
+        if (at + 4 + nc + 1 >= used)
+            break;
+        const char *message = category + nc + 1;
+        size_t nm = strnlen(message, used - (size_t)(message - ch->log));
+        if ((size_t)(message - ch->log) + nm >= used)
+            break;
         if (r->cb.logger)
             r->cb.logger(r->cb.componentEnvironment, r->name, (fmi2Status)status, category, "%s", message);
-        at = (size_t)(message + strlen(message) + 1 - ch->log);
+        at = (size_t)(message + nm + 1 - ch->log);
     }
     ch->log_used = 0;
 }

@@ -8,6 +8,7 @@
  * ending by itself when its parent does.
  */
 #define _GNU_SOURCE
+#include <dirent.h>
 #include <dlfcn.h>
 #include <errno.h>
 #include <signal.h>
@@ -263,6 +264,17 @@ int main(int argc, char **argv)
         return 2;
     }
     close(CHANNEL_FD);
+    /* Nothing else of the host's: a pipe it left inheritable must see its end when the host ends. */
+    DIR *fds = opendir("/proc/self/fd");
+    if (fds) {
+        int own = dirfd(fds);
+        for (struct dirent *e; (e = readdir(fds));) {
+            int fd = atoi(e->d_name);
+            if (fd > 2 && fd != own && e->d_name[0] != '.')
+                close(fd);
+        }
+        closedir(fds);
+    }
     lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib || resolve() != 0) {
         fprintf(stderr, "fmu_server: cannot load %s: %s\n", argv[1], dlerror());
