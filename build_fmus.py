@@ -127,10 +127,16 @@ def build(dest: Path | None = None, names=FMU_NAMES, force: bool = False,
             raise SystemExit("build_fmus: --self-contained needs the native layer (a self-contained runtime is "
                              "started by it), and this install has neither its prebuilt binaries nor a C "
                              "compiler with the Python headers to build them")
-    dest.mkdir(parents=True, exist_ok=True)
+    try:
+        dest.mkdir(parents=True, exist_ok=True)
+        lock = open(dest / ".build.lock", "w")
+    except OSError as err:
+        where = "set XDG_CACHE_HOME to a writable folder or " if dest == user_cache() else ""
+        raise SystemExit(f"build_fmus: cannot write the FMU folder {dest} ({err.strerror or err}): {where}pass "
+                         f"--dest DIR") from None
     # One build at a time per folder (several runs may start at once): the others wait, then
     # find the FMUs current.
-    with open(dest / ".build.lock", "w") as lock:
+    with lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         return _build(dest, names, force, src, quiet, self_contained)
 

@@ -16,7 +16,7 @@ import threading
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .builders import ensure_fmus
+from .builders import BuildFailed, ensure_fmus
 from .master.execution import Execution
 from .master.observers import Observer, Progress, Recorder
 from .master.result import EXIT_FAILED, EXIT_INTERRUPTED, Result
@@ -41,8 +41,14 @@ def check(system: System | str | Path, build: bool = False) -> System:
     if system.checked:
         return system
     if build:
-        ensure_fmus([c.fmu for c in system.components],
-                    announce=lambda text: print(text, file=sys.stderr))
+        try:
+            ensure_fmus([c.fmu for c in system.components], announce=lambda text: print(text, file=sys.stderr))
+        except BuildFailed as err:
+            from .errors import Problems
+            problems = Problems(system.path)
+            problems.error("components' FMUs", f"{err}; make that folder writable, or build the FMUs "
+                                               f"elsewhere and name them in the file")
+            problems.raise_if_any()
     return _check(system)[0]
 
 

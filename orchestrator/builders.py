@@ -24,6 +24,10 @@ from pathlib import Path
 GROUP = "orchestrator.fmu_builders"
 
 
+class BuildFailed(RuntimeError):
+    """A builder could not build the FMUs a system needs; the message says which, where and why."""
+
+
 @lru_cache(maxsize=1)
 def builders() -> tuple:
     found = []
@@ -85,11 +89,15 @@ def ensure_fmus(fmus: list[Path], announce=None) -> None:
     for (key, folder), names in todo.items():
         b = by_id[key]
         names = list(dict.fromkeys(names))
-        stale = b.outdated(folder, names)
-        if stale:
-            if announce is not None:
-                announce(f"building {', '.join(stale)} into {folder}")
-            b.build(folder, stale, quiet=True)
+        try:
+            stale = b.outdated(folder, names)
+            if stale:
+                if announce is not None:
+                    announce(f"building {', '.join(stale)} into {folder}")
+                b.build(folder, stale, quiet=True)
+        except (OSError, SystemExit) as err:  # a folder that cannot be written, a builder's refusal
+            raise BuildFailed(f"{', '.join(names)} cannot be built into {folder}: "
+                              f"{getattr(err, 'strerror', None) or err}") from None
 
 
 def self_contained_copies(fmus, folder: Path) -> dict[Path, Path]:

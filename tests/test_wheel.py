@@ -109,3 +109,22 @@ def test_the_wheel_needs_no_compiler_for_its_fmus_the_stepper_or_self_contained_
     same = _run([py, "-c", "from fmpy import simulate_fmu; r = simulate_fmu('sc/Plant.fmu', stop_time=1, "
                            "start_values={'delta_cmd': 0.1}); print(float(r['psi'][-1]))"], work, env)
     assert float(same.stdout.strip()) != 0.0
+
+
+def test_an_installed_copy_whose_cache_cannot_be_written_says_so_in_one_line(wheel_venv, tmp_path):
+    py = wheel_venv["python"]
+    blocker = tmp_path / "cache-is-a-file"
+    blocker.write_text("")
+    env = {**wheel_venv["env"], "XDG_CACHE_HOME": str(blocker)}
+    work = tmp_path / "work"
+    work.mkdir()
+    _run([py, "-m", "auv_study", "examples", "-o", "ex"], work, env)
+    import subprocess
+    run = subprocess.run([str(py), "-m", "orchestrator", "run", "ex/scenario3.json", "-q"], cwd=work, env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr
+    assert "cannot be built into" in run.stderr and "Not a directory" in run.stderr, run.stderr
+    built = subprocess.run([str(py), "-m", "build_fmus"], cwd=work, env=env, capture_output=True, text=True,
+                           timeout=600)
+    assert built.returncode == 1 and "Traceback" not in built.stderr, built.stderr
+    assert "cannot write the FMU folder" in built.stderr and "set XDG_CACHE_HOME to a writable folder" in built.stderr

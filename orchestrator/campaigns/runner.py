@@ -52,7 +52,7 @@ def _system(payload: dict):
     its FMUs this worker's copies (FmuStore)."""
     from dataclasses import replace
     from ..api import check
-    from .shipping import local_fmus
+    from .shipping import local_fmus, unstored
     key = (payload["system_key"], tuple(payload["experiment"]))
     system = _systems.get(key)
     if system is None:
@@ -61,6 +61,9 @@ def _system(payload: dict):
         components = []
         for c in system.components:
             sha = payload["fmus"][c.name]
+            if sha in unstored:
+                raise RuntimeError(f"this worker cannot store its copy of {c.fmu_text} (sha256 {sha[:12]}...): "
+                                   f"{unstored[sha]}; give the worker a writable local directory")
             if sha not in local_fmus:
                 raise RuntimeError(f"this worker has no copy of {c.fmu_text} (sha256 {sha[:12]}...): the "
                                    f"FmuStore plugin did not run here")

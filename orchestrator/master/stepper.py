@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 from .slave import FmiCallFailed
-from .stepper_build import PREBUILT, SOURCE, compile_to, library_name
+from .stepper_build import PREBUILT, SOURCE, compile_to, library_name, verified
 
 MAX_READS = 3
 ENVIRONMENT = "ORCHESTRATOR_STEPPER"  # "python": the Python loop; anything else: C where it builds
@@ -60,7 +60,9 @@ def cache_folder() -> Path:
 
 def library():
     """The compiled stepper.c, or None (no compiler, or the Python loop was asked for): the wheel's
-    prebuilt one, else one compiled here at first use into the user's cache."""
+    prebuilt one, else one compiled here at first use into the user's cache, used only when its
+    bytes are those recorded at its compilation and it has the step function; a damaged one is
+    compiled again, with one line."""
     if os.environ.get(ENVIRONMENT, "").strip().lower() == "python":
         return None
     if _library:
@@ -70,18 +72,27 @@ def library():
     for path in (PREBUILT / name, cache_folder() / name,
                  Path(tempfile.gettempdir()) / f"orchestrator-{os.getuid()}" / name):
         try:
-            if path.is_file() or (path.parent != PREBUILT and compile_to(path)):
-                # PyDLL: the GIL stays held through the step. The FMUs here are Python and take it
-                # anyway; a CDLL would drop it for the call and each FMU take it back, twice a step.
-                lib = ctypes.PyDLL(str(path))
-                break
-        except OSError:
+            if path.parent == PREBUILT:
+                if not path.is_file():
+                    continue
+            elif not (path.is_file() and verified(path)):
+                if path.is_file() and verified(path) is False:
+                    print(f"orchestrator: the C stepper {path} is not the library compiled there (damaged or "
+                          f"replaced): compiled again", file=sys.stderr)
+                if not compile_to(path):
+                    continue
+            # PyDLL: the GIL stays held through the step. The FMUs here are Python and take it
+            # anyway; a CDLL would drop it for the call and each FMU take it back, twice a step.
+            candidate = ctypes.PyDLL(str(path))
+            candidate.orchestrator_step.restype = ctypes.c_int  # no such symbol: AttributeError
+            lib = candidate
+            break
+        except (OSError, AttributeError) as err:
+            print(f"orchestrator: the C stepper {path} cannot be used ({err}): trying the next place", file=sys.stderr)
             continue
-    if lib is not None:  # called with one byref(Step), no argtypes: nothing to convert
-        lib.orchestrator_step.restype = ctypes.c_int
-    else:
-        print("orchestrator: no C stepper was built for this platform and no C compiler is here: the stepping "
-              "loop runs in Python (about 1.6x slower)", file=sys.stderr)
+    if lib is None:
+        print("orchestrator: no C stepper could be had (none prebuilt for this platform, and no C compiler or no "
+              "writable cache folder here): the stepping loop runs in Python (about 1.6x slower)", file=sys.stderr)
     _library.append(lib)
     return lib
 
