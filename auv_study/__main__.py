@@ -7,6 +7,8 @@ import os
 import sys
 from pathlib import Path
 
+from orchestrator.cli import finite_float
+
 EXIT_FAILED, EXIT_INVALID = 1, 2
 
 
@@ -168,7 +170,7 @@ def parser() -> argparse.ArgumentParser:
     met = sub.add_parser("metrics", help="settling time, overshoot, IAE, effort, saturation ... of runs")
     met.add_argument("files", nargs="+", metavar="RUN.mcap", help="logs of heading-loop runs")
     met.add_argument("--window", metavar="A:B", help="time window in s (default: the whole run)")
-    met.add_argument("--hold", type=float, default=5.0, metavar="S",
+    met.add_argument("--hold", type=finite_float, default=5.0, metavar="S",
                      help="a settling counts only if the heading then stays in its band for S s and to the "
                           "window's end (default 5)")
     met.add_argument("--json", action="store_true", help="print the metrics as JSON")
@@ -180,11 +182,11 @@ def parser() -> argparse.ArgumentParser:
     plo.set_defaults(func=cmd_plot)
 
     bnd = sub.add_parser("bound", help="the physical limit: the shortest settling time of a heading step (CasADi)")
-    bnd.add_argument("--speed", type=float, default=0.4, help="constant speed, m/s (default 0.4)")
-    bnd.add_argument("--step-deg", type=float, default=90.0, help="the heading step, deg (default 90)")
-    bnd.add_argument("--band-deg", type=float, default=1.0, help="the settling band, deg (default 1)")
+    bnd.add_argument("--speed", type=finite_float, default=0.4, help="constant speed, m/s (default 0.4)")
+    bnd.add_argument("--step-deg", type=finite_float, default=90.0, help="the heading step, deg (default 90)")
+    bnd.add_argument("--band-deg", type=finite_float, default=1.0, help="the settling band, deg (default 1)")
     bnd.add_argument("--disturbance", action="store_true", help="with the plant's sinusoidal disturbance")
-    bnd.add_argument("--disturbance-t0", type=float, default=0.0, help="the time the step starts at (its phase)")
+    bnd.add_argument("--disturbance-t0", type=finite_float, default=0.0, help="the time the step starts at (its phase)")
     bnd.add_argument("--json", action="store_true", help="print the bound as JSON")
     bnd.set_defaults(func=cmd_bound)
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -25,6 +26,17 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r}: valid is a whole number >= 1") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value}: valid is a whole number >= 1")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """An argparse type: a finite number (NaN and infinity are not a value given, nor a default)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: valid is a finite number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text}: valid is a finite number (not NaN or infinity)")
     return value
 
 
@@ -366,8 +378,8 @@ def parser() -> argparse.ArgumentParser:
                                   "inputs held at their start values or --set ones")
     run.add_argument("-o", "--output", metavar="OUT.mcap|OUT.csv|OUT.parquet",
                      help="the log to write, its format by its extension (default runs/<name>.mcap)")
-    run.add_argument("--stop-time", type=float, help="override the experiment's stop time (s)")
-    run.add_argument("--step", type=float, help="override the communication step (s)")
+    run.add_argument("--stop-time", type=finite_float, help="override the experiment's stop time (s)")
+    run.add_argument("--step", type=finite_float, help="override the communication step (s)")
     run.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="override the master algorithm")
     run.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
                      help="set a parameter or an input's start value, e.g. --set controller.lambda=2 "
@@ -377,7 +389,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--output-interval", type=_positive_int, metavar="K",
                      help="log every K-th communication step and the last (default 1: every step)")
     run.add_argument("--no-build", action="store_true", help="do not build missing or outdated FMUs")
-    run.add_argument("--max-steps", type=int, help="raise the step budget (default 10,000,000 steps)")
+    run.add_argument("--max-steps", type=_positive_int, help="raise the step budget (default 10,000,000 steps)")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no warnings")
     run.set_defaults(func=cmd_run)
 

@@ -183,6 +183,9 @@ class Execution:
             known = isinstance(err, RunFailed)
             component, status, at, exit_code = "orchestrator", Status.FATAL, t, 1
             reason = str(err) if known else f"{type(err).__name__}: {err}"
+            why = self._last_error_of(getattr(err, "component", "")) if known else ""
+            if why:  # the FMU's own words, on the terminal too (not only in the MCAP /log)
+                reason = f"{reason}: {why}"
             message = f"{reason} (simulation stopped)"
         self.log(component, status, message, at)
         return Result(completed=False, steps=k, end_time=at, reason=reason, exit_code=exit_code)

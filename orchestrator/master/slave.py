@@ -131,7 +131,9 @@ class Slave:
         try:
             self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
         except Exception:
-            raise RunFailed(f"{name}: fmi2Instantiate failed for {fmu}") from None
+            failed = RunFailed(f"{name}: fmi2Instantiate failed for {fmu}")
+            failed.component = name  # the run's fault names the FMU's own last error with it
+            raise failed from None
         self.instantiated = True
         self.component = self.fmu.component
         raw = getattr(self.fmu, "_functions", None)

@@ -45,7 +45,8 @@ def read_descriptions(system: System, problems: Problems) -> dict:
             problems.error(f"{where}.fmu", f"component {comp.name!r}: cannot use {shown(comp.fmu)}: {err}")
             continue
         if md.coSimulation is None:
-            problems.error(f"{where}.fmu", f"{comp.fmu.name} is not a co-simulation FMU")
+            problems.error(f"{where}.fmu", f"{comp.fmu.name} is an FMI 2.0 model-exchange FMU only; this master "
+                                           f"runs FMI 2.0 co-simulation FMUs")
             continue
         descriptions[comp.name] = md
     return descriptions
@@ -71,6 +72,12 @@ def _model_description(path: str, mtime_ns: int, size: int):
     except zipfile.BadZipFile as err:
         raise ArchiveRefused(f"not a zip archive ({err})") from None
     md = read_model_description(path, validate=False)
+    if md.fmiVersion != "2.0":
+        offered = [kind for kind, attr in (("co-simulation", "coSimulation"), ("model exchange", "modelExchange"),
+                                           ("scheduled execution", "scheduledExecution"))
+                   if getattr(md, attr, None) is not None]
+        raise ArchiveRefused(f"it is an FMI {md.fmiVersion} FMU ({', '.join(offered) or 'no interface'}); this "
+                             f"master runs FMI 2.0 co-simulation FMUs")
     if md.coSimulation is not None:
         binary = f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
         if binary not in names:

@@ -1,0 +1,63 @@
+"""Round 3 of hardening (issue 31): numeric options that refuse NaN and infinity by name, the
+right cause named for an FMU of another FMI version, and an FMU's own last error on the terminal
+of a run that writes no MCAP log."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+from fmu_harness import ROOT, fmu_path
+
+FMI3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="M" instantiationToken="{x}">
+  <CoSimulation modelIdentifier="M"/>
+  <ModelVariables><Float64 name="time" valueReference="0" causality="independent" variability="continuous"/></ModelVariables>
+  <ModelStructure/>
+</fmiModelDescription>
+"""
+
+
+def _cli(*args, module="orchestrator"):
+    return subprocess.run([sys.executable, "-m", module, *map(str, args)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.mark.parametrize("option, value", [("--step", "nan"), ("--stop-time", "nan"), ("--stop-time", "inf"),
+                                           ("--step", "-inf")])
+def test_a_numeric_option_refuses_nan_and_infinity_naming_the_option(option, value, tmp_path):
+    run = _cli("run", fmu_path("Plant"), f"{option}={value}", "-q", "-o", tmp_path / "x.csv")
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert f"argument {option}: {value}: valid is a finite number (not NaN or infinity)" in run.stderr
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_the_study_s_numeric_options_refuse_nan_too():
+    run = _cli("bound", "--speed", "nan", module="auv_study")
+    assert run.returncode == 2 and "argument --speed: nan: valid is a finite number" in run.stderr
+    steps = _cli("run", fmu_path("Plant"), "--max-steps", "0", "-q")
+    assert steps.returncode == 2 and "argument --max-steps: 0: valid is a whole number >= 1" in steps.stderr
+
+
+def test_an_fmi3_fmu_is_named_as_such_not_as_one_without_a_binary(tmp_path):
+    fmu = tmp_path / "M.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.writestr("modelDescription.xml", FMI3_DESCRIPTION)
+    run = _cli("run", fmu, "--stop-time", "1", "-q", "-o", tmp_path / "x.csv")
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert "it is an FMI 3.0 FMU (co-simulation); this master runs FMI 2.0 co-simulation FMUs" in run.stderr
+    assert "no binary for this platform" not in run.stderr
+
+
+def test_a_run_to_csv_puts_the_fmu_s_own_reason_for_a_failed_instantiation_on_the_terminal(tmp_path):
+    bad = tmp_path / "Bad.fmu"
+    with zipfile.ZipFile(fmu_path("Plant")) as src, zipfile.ZipFile(bad, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            dst.writestr(item, b"no_such_model_module" if item.filename == "resources/slavemodule.txt" else data)
+    run = _cli("run", bad, "--stop-time", "1", "-q", "-o", tmp_path / "x.csv")
+    assert run.returncode == 1 and "Traceback" not in run.stderr
+    assert "fmi2Instantiate failed for" in run.stderr
+    assert "No module named 'no_such_model_module'" in run.stderr, run.stderr
