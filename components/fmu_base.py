@@ -232,7 +232,7 @@ class _VariableTable:
     layout_result_values: Any
 
 
-def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple, tuple]:
+def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple, tuple, bytes]:
     names, kinds = [], bytearray()
     for vr in range(len(table)):
         v = table[vr]
@@ -242,7 +242,28 @@ def _value_layout(table: OrderedDict) -> tuple[tuple, bytes, tuple, tuple]:
     changed = tuple(vr for vr, v in table.items() if kinds[vr:vr + 1] != b"-"
                     and v.causality in (Fmi2Causality.output, Fmi2Causality.local))
     checked = tuple(vr for vr, v in table.items() if kinds[vr:vr + 1] == b"R" and v.causality == Fmi2Causality.input)
-    return tuple(names), bytes(kinds), changed, checked
+    return tuple(names), bytes(kinds), changed, checked, bytes(_settable(table[vr]) for vr in range(len(table)))
+
+
+# When FMI 2.0 lets a host set a variable (co-simulation state machine, the table of section 4.2.4):
+# in the instantiated state if its variability is not constant and its initial exact or approx; in
+# initialization mode if initial is exact or it is an input; in step mode if it is an input or a
+# tunable parameter. Bits 1, 2, 4 of the layout's fifth item; the native layer refuses the rest.
+SET_INSTANTIATED, SET_INITIALIZING, SET_STEPPING = 1, 2, 4
+
+
+def _settable(v) -> int:
+    if v.variability == Fmi2Variability.constant:  # (pythonfmu 0.7 has no independent causality)
+        return 0
+    if v.causality == Fmi2Causality.input:
+        return SET_INSTANTIATED | SET_INITIALIZING | SET_STEPPING
+    initial = v.initial if v.initial is not None else (
+        Fmi2Initial.exact if v.causality == Fmi2Causality.parameter else Fmi2Initial.calculated)
+    bits = (SET_INSTANTIATED if initial in (Fmi2Initial.exact, Fmi2Initial.approx) else 0) | \
+        (SET_INITIALIZING if initial == Fmi2Initial.exact else 0)
+    if v.causality == Fmi2Causality.parameter and v.variability == Fmi2Variability.tunable:
+        bits |= SET_STEPPING
+    return bits
 
 
 def _variable_table(cls) -> _VariableTable:
@@ -378,12 +399,13 @@ class AuvSlave(Fmi2Slave):
                            f"diverged (check its parameters); the step was not taken")
 
     # --- values ---------------------------------------------------------------------------
-    def fmi_value_layout(self) -> tuple[tuple, bytes, tuple, tuple]:
+    def fmi_value_layout(self) -> tuple[tuple, bytes, tuple, tuple, bytes]:
         """For the native layer's value store (components/native/fmi2_python.c): per value
         reference its attribute and kind (b"R", b"I", b"B"; b"-" for a String, which stays a
-        call), the value references a step may change (outputs and locals), and the Real inputs
-        a step needs finite (the layer tests them, and then calls step_values). With it the
-        host's fmi2Get*/fmi2Set* are C alone; the attributes stay the model's values."""
+        call), the value references a step may change (outputs and locals), the Real inputs
+        a step needs finite (the layer tests them, and then calls step_values), and per value
+        reference in which states a host may set it (``_settable``). With it the host's
+        fmi2Get*/fmi2Set* are C alone; the attributes stay the model's values."""
         table = self._table
         # From now on a step returns these values, in this order, to the layer (no look-ups there)
         self._step_results, self._result_values = table.layout_results, table.layout_result_values

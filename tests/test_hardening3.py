@@ -61,3 +61,17 @@ def test_a_run_to_csv_puts_the_fmu_s_own_reason_for_a_failed_instantiation_on_th
     assert run.returncode == 1 and "Traceback" not in run.stderr
     assert "fmi2Instantiate failed for" in run.stderr
     assert "No module named 'no_such_model_module'" in run.stderr, run.stderr
+
+
+@pytest.mark.parametrize("fmu, said", [("../fmus/Pl\u0000ant.fmu", "the path holds a NUL byte"),
+                                       ("x" * 5000 + ".fmu", "the path is 5004 bytes long")])
+def test_an_fmu_path_no_file_can_have_is_a_problem_named_not_a_traceback(tmp_path, fmu, said):
+    import json
+    doc = json.loads((ROOT / "ssp" / "scenario1.json").read_text())
+    doc["components"][0]["fmu"] = fmu
+    system = tmp_path / "system.json"
+    system.write_text(json.dumps(doc))
+    for command in (["validate", system], ["run", system, "-q", "-o", tmp_path / "x.csv"]):
+        run = _cli(*command)
+        assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr[-2000:]
+        assert f"$.components[0].fmu: {said}" in run.stderr

@@ -158,8 +158,8 @@ def model_processes(pid: int) -> dict[str, int]:
             argv = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if any(a.endswith(b"fmu_server") for a in argv):
-            binary = next(a for a in argv if a.endswith(b".so") and b"ld-linux" not in a)
+        binary = next((a for a in argv[1:] if a.endswith(b".so") and b"ld-linux" not in a), None)
+        if any(a.endswith(b"fmu_server") for a in argv) and binary is not None:  # (not one caught mid-exec)
             found[Path(binary.decode()).stem] = child
     return found
 

@@ -88,15 +88,22 @@ def test_the_default_log_name_is_reduced_to_a_safe_file_name_in_runs(tmp_path):
 
 
 @pytest.mark.parametrize("args, field", [
-    (["--stop-time", "nan"], "$.experiment.stop"), (["--stop-time", "inf"], "$.experiment.stop"),
-    (["--stop-time", "1e400"], "$.experiment.stop"), (["--stop-time", "1e-300"], "zero steps"),
+    # NaN and infinity are refused by the option itself, naming it (the file's own value by its field)
+    (["--stop-time", "nan"], "argument --stop-time: nan: valid is a finite number"),
+    (["--stop-time", "inf"], "argument --stop-time: inf: valid is a finite number"),
+    (["--stop-time", "1e400"], "argument --stop-time: 1e400: valid is a finite number"),
+    (["--stop-time", "1e-300"], "zero steps"),
     (["--step", "1e308"], "zero steps"), (["--stop-time", "1e6", "--step", "1e-4"], "step budget"),
     (["--set", "plant.A_d=NaN"], "plant.A_d"), (["--set", "plant.A_d=1e400"], "plant.A_d"),
     (["--set", "plant.A_d=" + "9" * 400], "plant.A_d"), (["--set", "controller.phi=0"], "controller.phi"),
     (["--set", "plant.N_ur=1"], "valid is <= 0"), (["--set", "reference.speed_table=0 \u0000"], "NUL"),
 ])
 def test_numbers_and_values_that_cannot_run_are_refused_with_exit_2(tmp_path, capsys, args, field):
-    assert main(["run", str(system_file(tmp_path)), "-o", str(tmp_path / "x.mcap"), "-q", *args]) == 2
+    try:
+        code = main(["run", str(system_file(tmp_path)), "-o", str(tmp_path / "x.mcap"), "-q", *args])
+    except SystemExit as refused:  # argparse refuses an option's value itself, exit 2
+        code = refused.code
+    assert code == 2
     err = capsys.readouterr().err
     assert field in err and "Traceback" not in err, err
     assert not (tmp_path / "x.mcap").exists()

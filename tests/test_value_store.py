@@ -41,11 +41,15 @@ def test_after_instantiation_every_value_is_the_declared_start_and_reset_brings_
         # pythonfmu writes a start with 16 significant digits: a Real may differ in its last bit
         expected = {n: pytest.approx(s, rel=1e-15, abs=0) if t == "Real" else s
                     for n, (_, t, s) in starts.items()}
+        # FMI 2.0 lets a host read values from initialization mode on (not in 'instantiated')
+        fmu.fmu.enterInitializationMode()
         assert read_all(fmu, starts) == expected
-        fmu.initialize()
+        fmu.fmu.exitInitializationMode()
         for _ in range(5):
             fmu.step(0.01)
         fmu.fmu.reset()
+        fmu.fmu.setupExperiment(startTime=0.0)
+        fmu.fmu.enterInitializationMode()
         assert read_all(fmu, starts) == expected
     finally:
         fmu.slave.close(terminate=False)
@@ -76,6 +80,7 @@ def test_integers_and_booleans_go_both_ways():
         linear, points = fmu.vars["heading_linear"].valueReference, fmu.vars["heading_points"].valueReference
         f.setBoolean([linear], [True])
         f.setInteger([points], [3])
+        f.enterInitializationMode()  # where values can be read back (FMI 2.0)
         assert f.getBoolean([linear]) == [True]
         assert f.getInteger([points]) == [3]
         assert fmu.get("heading_linear") is True
@@ -92,6 +97,7 @@ def test_integers_and_booleans_go_both_ways():
 def test_a_reference_of_another_type_or_none_is_fmi2error_with_the_variable_named(call, refs, words):
     fmu = FmuUnderTest(fmu_path("Plant"))
     try:
+        fmu.fmu.enterInitializationMode()  # where both gets and sets are allowed
         args = (refs, [1.0] * len(refs)) if call.startswith("set") else (refs,)
         with pytest.raises(FMICallException):
             getattr(fmu.fmu, call)(*args)

@@ -365,9 +365,11 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     pthread_mutex_unlock(&first_load);
     if (remote_mode) {
         if (loggingOn && functions->logger) {
-            char *said = percent_escaped(mode);
+            char text[1500];
+            snprintf(text, sizeof text, "%s runs %s", stem, mode);
+            char *said = percent_escaped(text); /* the text as the format: hosts that format and that do not agree */
             if (said)
-                functions->logger(functions->componentEnvironment, name, fmi2OK, "logAll", "%s runs %s", stem, said);
+                functions->logger(functions->componentEnvironment, name, fmi2OK, "logAll", said);
             free(said);
         }
         char binary[4096 + 300];
@@ -422,11 +424,13 @@ __attribute__((visibility("default"))) const char *fmu_runtime_mode(void) { retu
 
 /* The value store of an in-process instance, for the model process of an FMU run out of process. */
 __attribute__((visibility("default"))) int fmu_loader_store(fmi2Component c, size_t *nvr, const char **kinds,
-                                                            const double **reals, const int **ints)
+                                                            const double **reals, const int **ints,
+                                                            const char **settable, const int **state)
 {
-    typedef int store_fn(fmi2Component, size_t *, const char **, const double **, const int **);
+    typedef int store_fn(fmi2Component, size_t *, const char **, const double **, const int **, const char **,
+                         const int **);
     store_fn *f = implementation ? (store_fn *)dlsym(implementation, "fmu_python_store") : NULL;
-    return f && !remote_mode ? f(c, nvr, kinds, reals, ints) : -1;
+    return f && !remote_mode ? f(c, nvr, kinds, reals, ints, settable, state) : -1;
 }
 
 FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))

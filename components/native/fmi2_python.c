@@ -73,7 +73,17 @@ typedef struct {
      * calls the slave's step_values, which does no test of its own; what fails a test goes to the
      * slave's do_step or diverged for its refusal. NULL: do_step does the tests. */
     Py_ssize_t *checked, n_checked;
+    /* FMI 2.0's co-simulation state machine (section 4.2.4): which call is allowed in which
+     * state, which variable may be set in which; the rest is refused with fmi2Error and a
+     * message, and changes nothing. settable: per value reference, bits 1 (instantiated), 2
+     * (initialization mode), 4 (step mode), from the layout's fifth item; NULL: no such item. */
+    int state;
+    char *settable;
 } Instance;
+
+enum { INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, STEP_FAILED, TERMINATED };
+static const char *state_names[] = {"instantiated", "initialization mode", "step mode", "step failed", "terminated"};
+#define SET_BIT(state) ((state) == INSTANTIATED ? 1 : (state) == INITIALIZATION_MODE ? 2 : (state) == STEP_COMPLETE ? 4 : 0)
 
 /* Method and attribute names, made once (interned: the lookups compare pointers). */
 static PyObject *s_do_step, *s_get_real, *s_get_integer, *s_get_boolean, *s_set_real, *s_set_integer,
@@ -398,6 +408,8 @@ static void drop_store(Instance *inst)
     free(inst->dirty);
     free(inst->is_dirty);
     free(inst->checked);
+    free(inst->settable);
+    inst->settable = NULL;
     inst->checked = NULL;
     inst->n_checked = 0;
     inst->names = NULL;
@@ -513,9 +525,9 @@ static int bind_store(Instance *inst)
     if (!PyObject_HasAttrString(inst->slave, "fmi_value_layout"))
         return 0;
     PyObject *layout = PyObject_CallMethod(inst->slave, "fmi_value_layout", NULL);
-    PyObject *names = NULL, *kinds = NULL, *changed = NULL, *checked = NULL;
-    if (!layout || !PyArg_ParseTuple(layout, "O!SO!|O!", &PyTuple_Type, &names, &kinds, &PyTuple_Type, &changed,
-                                     &PyTuple_Type, &checked)) {
+    PyObject *names = NULL, *kinds = NULL, *changed = NULL, *checked = NULL, *settable = NULL;
+    if (!layout || !PyArg_ParseTuple(layout, "O!SO!|O!S", &PyTuple_Type, &names, &kinds, &PyTuple_Type, &changed,
+                                     &PyTuple_Type, &checked, &settable)) {
         Py_XDECREF(layout);
         log_exception(inst, "fmi_value_layout");
         return -1;
@@ -560,6 +572,11 @@ static int bind_store(Instance *inst)
             inst->checked[k] = vr;
         }
         inst->n_checked = c;
+    }
+    if (!bad && settable) {
+        bad = PyBytes_GET_SIZE(settable) != n || !(inst->settable = malloc(n ? n : 1));
+        if (!bad)
+            memcpy(inst->settable, PyBytes_AS_STRING(settable), n);
     }
     Py_DECREF(layout);
     if (bad) {
@@ -625,6 +642,49 @@ static void mark_dirty(Instance *inst, fmi2ValueReference vr)
                  what ": a NULL array of value references or values for n > 0 values");          \
         return fmi2Error;                                                                        \
     }
+
+/* A call the state machine does not allow in the instance's state: refused, said, nothing done. */
+static int allowed_in(Instance *inst, const char *fmi, unsigned states, const char *allowed_there)
+{
+    if (states & (1u << inst->state))
+        return 1;
+    char text[600];
+    snprintf(text, sizeof text, "%s: %s is not allowed in the state '%s' (FMI 2.0 co-simulation); %s", inst->name,
+             fmi, state_names[inst->state], allowed_there);
+    host_log(inst, fmi2Error, "logStatusError", text);
+    return 0;
+}
+#define IN(state) (1u << (state))
+#define AFTER_STEP_STATES (IN(STEP_COMPLETE) | IN(STEP_FAILED))
+
+/* Each variable of a set may be set in this state (the layout's settable bits), or the set is
+ * refused naming the first that may not and when it may. */
+static int settable_now(Instance *inst, const char *fmi, const fmi2ValueReference vr[], size_t n)
+{
+    if (inst->state == TERMINATED || inst->state == STEP_FAILED)
+        return allowed_in(inst, fmi, IN(INSTANTIATED) | IN(INITIALIZATION_MODE) | IN(STEP_COMPLETE),
+                          "fmi2Reset makes it settable again");
+    if (!inst->settable)
+        return 1;
+    int bit = SET_BIT(inst->state);
+    for (size_t i = 0; i < n; i++) {
+        if (vr[i] >= (fmi2ValueReference)inst->nvr || (inst->settable[vr[i]] & bit))
+            continue; /* out of range: the kind test words it */
+        char bits = inst->settable[vr[i]], text[700];
+        const char *when = !bits ? "it is never set by a host (an output, a local or a calculated parameter)"
+                         : (bits & 4) ? "it may be set in every state but terminated"
+                         : (bits & 2) ? "it may be set only before fmi2ExitInitializationMode (not a tunable parameter)"
+                         : "it may be set only before fmi2EnterInitializationMode";
+        PyGILState_STATE gil = PyGILState_Ensure();
+        snprintf(text, sizeof text, "%s: %s: '%s' cannot be set in the state '%s': %s", inst->name, fmi,
+                 inst->names && PyUnicode_Check(inst->names[vr[i]]) ? PyUnicode_AsUTF8(inst->names[vr[i]]) : "?",
+                 state_names[inst->state], when);
+        PyGILState_Release(gil);
+        host_log(inst, fmi2Error, "logStatusError", text);
+        return 0;
+    }
+    return 1;
+}
 
 /* Call a method; fmi2Error (logged) if it raised. The result is dropped unless wanted. */
 static fmi2Status call(Instance *inst, const char *method, PyObject *args, PyObject **result)
@@ -892,29 +952,55 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2R
     BEGIN
     PyObject *tolerance = tolDef ? PyFloat_FromDouble(tol) : (Py_INCREF(Py_None), Py_None);
     PyObject *stop = stopDef ? PyFloat_FromDouble(t1) : (Py_INCREF(Py_None), Py_None);
-    status = call(inst, "setup_experiment", Py_BuildValue("(dNN)", t0, stop, tolerance), NULL);
-    inst->last_time = t0;
+    if (!allowed_in(inst, "fmi2SetupExperiment", IN(INSTANTIATED), "it comes before fmi2EnterInitializationMode")) {
+        Py_DECREF(tolerance);
+        Py_DECREF(stop);
+        status = fmi2Error;
+    } else {
+        status = call(inst, "setup_experiment", Py_BuildValue("(dNN)", t0, stop, tolerance), NULL);
+        inst->last_time = t0;
+    }
     END
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     BEGIN
-    status = call(inst, "enter_initialization_mode", NULL, NULL);
+    if (!allowed_in(inst, "fmi2EnterInitializationMode", IN(INSTANTIATED), "it comes once, after fmi2Instantiate "
+                    "or fmi2Reset")) {
+        status = fmi2Error;
+    } else {
+        status = call(inst, "enter_initialization_mode", NULL, NULL);
+        if (status <= fmi2Warning)
+            inst->state = INITIALIZATION_MODE;
+    }
     END
 }
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     BEGIN
-    status = with_refusal(inst, call(inst, "exit_initialization_mode", NULL, NULL));
+    if (!allowed_in(inst, "fmi2ExitInitializationMode", IN(INITIALIZATION_MODE), "it follows "
+                    "fmi2EnterInitializationMode")) {
+        status = fmi2Error;
+    } else {
+        status = with_refusal(inst, call(inst, "exit_initialization_mode", NULL, NULL));
+        if (status <= fmi2Warning)
+            inst->state = STEP_COMPLETE;
+    }
     END
 }
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component c)
 {
     BEGIN
-    status = call(inst, "terminate", NULL, NULL);
+    if (!allowed_in(inst, "fmi2Terminate", AFTER_STEP_STATES, "it ends step mode; fmi2FreeInstance and fmi2Reset "
+                    "are allowed in every state")) {
+        status = fmi2Error;
+    } else {
+        status = call(inst, "terminate", NULL, NULL);
+        inst->state = TERMINATED;
+    }
     END
 }
 
@@ -940,6 +1026,8 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
         Py_CLEAR(inst->strings);
         if (bind_store(inst) < 0)
             status = fmi2Error;
+        inst->state = INSTANTIATED;
+        inst->last_time = 0.0;
     }
     END
 }
@@ -1028,6 +1116,22 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     (void)noPrior;
     BEGIN
     PyObject *r = NULL;
+    if (!allowed_in(inst, "fmi2DoStep", IN(STEP_COMPLETE), inst->state == STEP_FAILED
+                    ? "the last step was discarded: fmi2Terminate or fmi2Reset"
+                    : "it steps between fmi2ExitInitializationMode and fmi2Terminate")) {
+        status = fmi2Error;
+        goto done;
+    }
+    double step = isfinite(h) && h > 0.0 ? h : 0.0;
+    if (!(fabs(t - inst->last_time) <= 1e-12 * fmax(1.0, fabs(t)) + 1e-6 * step)) {
+        char text[500];
+        snprintf(text, sizeof text, "%s: fmi2DoStep: currentCommunicationPoint %.17g s is not where the last step "
+                 "ended (%.17g s): this FMU cannot go back in time or skip ahead (canGetAndSetFMUstate is false)",
+                 inst->name, t, inst->last_time);
+        host_log(inst, fmi2Error, "logStatusError", text);
+        status = fmi2Error;
+        goto done;
+    }
     if (inst->checked && step_may_go(inst, h))
         status = checked_step(inst, t, h);
     else
@@ -1042,6 +1146,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     inst->last_step = status;
     if (status == fmi2OK || status == fmi2Warning)
         inst->last_time = t + h;
+    else if (status == fmi2Discard)
+        inst->state = STEP_FAILED;
+done:
     END
 }
 
@@ -1053,6 +1160,9 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
         if (!c || !((Instance *)c)->slave)                                                         \
             return fmi2Error;                                                                      \
         { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi)                                      \
+          if (!allowed_in(inst, #fmi, ~IN(INSTANTIATED), "values are read from "                  \
+                          "fmi2EnterInitializationMode on"))                                       \
+              return fmi2Error;                                                                    \
           if (inst->nvr) { /* from the store, no Python */                                         \
               if (!references_are(inst, #fmi, store_kind, vr, n))                                  \
                   return fmi2Error;                                                                \
@@ -1094,7 +1204,9 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
 {
     if (!c || !((Instance *)c)->slave)
         return fmi2Error;
-    { Instance *inst = (Instance *)c; ARRAYS(vr, v, "fmi2GetString") }
+    { Instance *inst = (Instance *)c; ARRAYS(vr, v, "fmi2GetString")
+      if (!allowed_in(inst, "fmi2GetString", ~IN(INSTANTIATED), "values are read from fmi2EnterInitializationMode on"))
+          return fmi2Error; }
     BEGIN
     PyObject *r = NULL;
     status = call(inst, "get_string", Py_BuildValue("(N)", refs(vr, n)), &r);
@@ -1127,7 +1239,7 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
             return fmi2Error;                                                                      \
         { Instance *inst = (Instance *)c; ARRAYS(vr, v, #fmi)                                      \
           if (inst->nvr) { /* into the store; the slave gets them before its next call */          \
-              if (!references_are(inst, #fmi, store_kind, vr, n))                                  \
+              if (!references_are(inst, #fmi, store_kind, vr, n) || !settable_now(inst, #fmi, vr, n)) \
                   return fmi2Error;                                                                \
               for (size_t i = 0; i < n; i++) {                                                     \
                   inst->store[vr[i]] = store_value;                                                \
@@ -1159,7 +1271,9 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
 {
     if (!c || !((Instance *)c)->slave)
         return fmi2Error;
-    { Instance *inst = (Instance *)c; ARRAYS(vr, v, "fmi2SetString") }
+    { Instance *inst = (Instance *)c; ARRAYS(vr, v, "fmi2SetString")
+      if (inst->nvr && !settable_now(inst, "fmi2SetString", vr, n))
+          return fmi2Error; }
     BEGIN
     PyObject *values = PyList_New((Py_ssize_t)n);
     for (size_t i = 0; values && i < n; i++)
@@ -1244,9 +1358,11 @@ EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, f
 
 /* The value store of an instance, for the model process of an FMU run out of process
  * (fmu_server.c): it copies the store to the host after every call, so that the host's fmi2Get*
- * read it there. 0 and *nvr = 0 for a slave without a layout. */
+ * read it there, with the state and the settable bits, so that the host's fmi2Set* and fmi2Get*
+ * go to the model whenever the state machine would refuse them. 0 and *nvr = 0 for a slave
+ * without a layout; *settable NULL without the layout's fifth item. */
 EXPORT int fmu_python_store(fmi2Component c, size_t *nvr, const char **kinds, const double **reals,
-                            const int **ints)
+                            const int **ints, const char **settable, const int **state)
 {
     Instance *inst = (Instance *)c;
     if (!inst || !nvr)
@@ -1255,5 +1371,7 @@ EXPORT int fmu_python_store(fmi2Component c, size_t *nvr, const char **kinds, co
     *kinds = inst->kinds;
     *reals = inst->reals;
     *ints = inst->ints;
+    *settable = inst->settable;
+    *state = &inst->state;
     return 0;
 }

@@ -78,8 +78,8 @@ static void deliver_log(Remote *r)
         size_t nm = strnlen(message, used - (size_t)(message - ch->log));
         if ((size_t)(message - ch->log) + nm >= used)
             break;
-        if (r->cb.logger)
-            r->cb.logger(r->cb.componentEnvironment, r->name, (fmi2Status)status, category, "%s", message);
+        if (r->cb.logger) /* as the model's layer sends it: escaped, as the format (hosts that format or not) */
+            r->cb.logger(r->cb.componentEnvironment, r->name, (fmi2Status)status, category, message);
         at = (size_t)(message + nm + 1 - ch->log);
     }
     ch->log_used = 0;
@@ -315,14 +315,21 @@ void remote_fmi2FreeInstance(fmi2Component c)
 
 /* --- values --------------------------------------------------------------------------------------- */
 
-/* All of vr[] are mirrored variables of this kind (else the call goes over as it is). */
-static int mirrored(Remote *r, char kind, const fmi2ValueReference vr[], size_t n, const void *v)
+/* fmi2_python.c's states, and the settable bit of each (fmu_channel.h). */
+enum { INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, STEP_FAILED, TERMINATED };
+
+/* All of vr[] are mirrored variables of this kind, and the model's state machine allows the get
+ * (or the set, ``setting``) here; else the call goes over as it is, for the model to answer. */
+static int mirrored(Remote *r, char kind, const fmi2ValueReference vr[], size_t n, const void *v, int setting)
 {
     Channel *ch = r->ch;
     if (!ch->nvr || r->dead || (n > 0 && (!vr || !v)))
         return 0;
+    int bit = ch->state == INSTANTIATED ? 1 : ch->state == INITIALIZATION_MODE ? 2 : ch->state == STEP_COMPLETE ? 4 : 0;
+    if (setting ? bit == 0 : ch->state == INSTANTIATED)
+        return 0;
     for (size_t i = 0; i < n; i++)
-        if (vr[i] >= ch->nvr || ch->kinds[vr[i]] != kind)
+        if (vr[i] >= ch->nvr || ch->kinds[vr[i]] != kind || (setting && ch->has_settable && !(ch->settable[vr[i]] & bit)))
             return 0;
     return 1;
 }
@@ -364,7 +371,7 @@ static fmi2Status send_values(Remote *r, int call, const fmi2ValueReference vr[]
         Remote *r = (Remote *)c;                                                                       \
         if (r->dead)                                                                                   \
             return dead(r, #fn);                                                                       \
-        if (mirrored(r, kind, vr, n, v)) {                                                             \
+        if (mirrored(r, kind, vr, n, v, 0)) {                                                          \
             for (size_t i = 0; i < n; i++)                                                             \
                 v[i] = (ctype)r->ch->from[vr[i]];                                                      \
             return fmi2OK;                                                                             \
@@ -385,7 +392,7 @@ GETTER(fmi2GetBoolean, CALL_GET_BOOLEAN, 'B', fmi2Boolean, ints)
         Remote *r = (Remote *)c;                                                                       \
         if (r->dead)                                                                                   \
             return dead(r, #fn);                                                                       \
-        if (mirrored(r, kind, vr, n, v)) {                                                             \
+        if (mirrored(r, kind, vr, n, v, 1)) {                                                          \
             for (size_t i = 0; i < n; i++) {                                                           \
                 r->ch->to[vr[i]] = value;                                                              \
                 note(r, vr[i]);                                                                        \

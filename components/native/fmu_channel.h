@@ -63,6 +63,9 @@ typedef struct {
     int32_t int_result;
     /* the mirror of the value store (written by the model process after each call) */
     uint64_t nvr;                      /* 0: not mirrored */
+    int32_t state;                     /* the instance's state (fmi2_python.c's enum), after the call */
+    int32_t has_settable;              /* settable[] holds the layout's bits (else no set is refused) */
+    char settable[CHANNEL_MAX_VR];     /* per value reference: 1 instantiated, 2 initialization, 4 step mode */
     uint64_t n_pending;                /* value references the host set since the last call */
     uint32_t pending[CHANNEL_MAX_VR];
     char kinds[CHANNEL_MAX_VR];        /* 'R', 'I', 'B', '-' */

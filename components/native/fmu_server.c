@@ -23,7 +23,8 @@
 #include "fmi2Functions.h"
 #include "fmu_channel.h"
 
-typedef int store_fn(fmi2Component, size_t *, const char **, const double **, const int **);
+typedef int store_fn(fmi2Component, size_t *, const char **, const double **, const int **, const char **,
+                     const int **);
 
 static Channel *ch;
 
@@ -80,16 +81,25 @@ static const char *store_kinds;
 static const double *store_reals;
 static const int *store_ints;
 
+static const char *store_settable;
+static const int *store_state;
+
 static void bind_store(void)
 {
     store_n = 0;
-    if (store_ && component && store_(component, &store_n, &store_kinds, &store_reals, &store_ints) != 0)
+    store_settable = NULL;
+    store_state = NULL;
+    if (store_ && component && store_(component, &store_n, &store_kinds, &store_reals, &store_ints, &store_settable,
+                                      &store_state) != 0)
         store_n = 0;
-    if (store_n > CHANNEL_MAX_VR)
-        store_n = 0; /* too large to mirror: every get and set is a call */
+    if (store_n > CHANNEL_MAX_VR || !store_state)
+        store_n = 0; /* too large to mirror (or no state to mirror with it): every get and set is a call */
     ch->nvr = store_n;
+    ch->has_settable = store_n && store_settable;
     if (store_n)
         memcpy(ch->kinds, store_kinds, store_n);
+    if (ch->has_settable)
+        memcpy(ch->settable, store_settable, store_n);
 }
 
 /* The values the host set since the last call, to the instance. */
@@ -114,6 +124,7 @@ static void mirror_store(void)
 {
     if (!store_n)
         return;
+    ch->state = *store_state;
     memcpy(ch->reals, store_reals, store_n * sizeof(double));
     for (size_t i = 0; i < store_n; i++)
         ch->ints[i] = store_ints[i];

@@ -6,6 +6,7 @@ that need the FMUs' model descriptions are in ``validate.py``.
 from __future__ import annotations
 
 import json
+import os
 import math
 from functools import lru_cache
 from pathlib import Path
@@ -107,8 +108,23 @@ def load(path: str | Path) -> System:
     validator = jsonschema.Draft202012Validator(schema())
     for err in sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path)):
         problems.error(json_path(err.absolute_path), _schema_message(err))
+    for i, comp in enumerate(doc.get("components", []) if not problems.errors else []):
+        why = _unusable_path(comp["fmu"])
+        if why:
+            problems.error(f"$.components[{i}].fmu", why)
     problems.raise_if_any()
     return from_document(doc, path, text)
+
+
+def _unusable_path(text: str) -> str:
+    """Why a path cannot name a file on this system (a NUL byte, a name or a path too long), or ''."""
+    if "\0" in text:
+        return "the path holds a NUL byte, which no file name can"
+    encoded = os.fsencode(text)
+    if len(encoded) > 4000 or any(len(part) > 255 for part in encoded.split(b"/")):
+        return (f"the path is {len(encoded)} bytes long: valid is a path of at most 4000 bytes whose parts are at "
+                f"most 255 bytes each (Linux's limits)")
+    return ""
 
 
 def _schema_message(err: "jsonschema.ValidationError") -> str:
