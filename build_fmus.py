@@ -288,17 +288,23 @@ def check_python_host(fmu: Path, python: str) -> tuple[str, list[str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    # The help of the copy that runs: a checkout's (build_fmus.py, into fmus/) or an install's
+    # (python -m build_fmus, into the user's cache).
+    where = "this checkout's fmus/" if in_checkout() else "the user's cache"
+    parser = argparse.ArgumentParser(
+        prog=command(), formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=f"Build the heading-loop FMUs from components/ into {where} ({default_dest()}) with pythonfmu; "
+                    f"an FMU is built again only when it is missing, its sources changed, or it lacks what is asked "
+                    f"for.\n\n    {command()} [--dest DIR] [--force] [--self-contained] [NAME ...]")
     parser.add_argument("--check-runtime", nargs="+", type=Path, metavar="FMU",
-                        help="say whether this machine has what these FMUs need in a host that is not Python "
+                        help="say how these FMUs run in a host that is not Python on this machine, or what it lacks "
                              "(with --host-python: in that Python host)")
     parser.add_argument("--host-python", metavar="PATH",
                         help="with --check-runtime: run each FMU in this Python, as a Python host (fmpy, "
                              "OMSimulator's venv) would, and say what happened")
     parser.add_argument("names", nargs="*", default=list(FMU_NAMES), help="FMUs to build (default: all)")
     parser.add_argument("--dest", type=Path, default=None,
-                        help="output folder (default: the checkout's fmus/; installed: the user's cache, "
-                             "$XDG_CACHE_HOME/auv-heading-cosim/fmus or ~/.cache/auv-heading-cosim/fmus)")
+                        help=f"output folder (default: {default_dest()})")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     parser.add_argument("--self-contained", action="store_true",
                         help="each FMU with its own Python runtime in resources/python (its libpython, the "

@@ -136,7 +136,7 @@ def cmd_bound(args) -> int:
         print(f"{args.step_deg:g} deg at {args.speed:g} m/s, band {args.band_deg:g} deg"
               f"{' with the disturbance' if args.disturbance else ''}: the shortest settling time is "
               f"{b.time_s:.3f} s (bang-bang without damping or actuator dynamics: {b.bang_bang_s:.3f} s; "
-              f"the band held {b.hold_s:g} s after it)")
+              f"the band held {b.hold_s:.2f} s after it)")
     return 0
 
 

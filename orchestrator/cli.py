@@ -111,8 +111,8 @@ def cmd_run(args) -> int:
         _print_problems(err.problems)
         return EXIT_INVALID
     summary = (f"{system.name}: {result.steps} steps, {result.simulated:.2f} s simulated in "
-               f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time), "
-               + (f"{result.messages} messages -> {out}" if Path(out).suffix.lower() == ".mcap" else f"-> {out}"))
+               f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time)"
+               + (f", {result.messages} messages -> {out}" if Path(out).suffix.lower() == ".mcap" else f" -> {out}"))
     warned, last = {}, {}
     for _, component, status, text in result.log:
         if status == 1 and component != "orchestrator":

@@ -75,3 +75,10 @@ def test_an_fmu_path_no_file_can_have_is_a_problem_named_not_a_traceback(tmp_pat
         run = _cli(*command)
         assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr[-2000:]
         assert f"$.components[0].fmu: {said}" in run.stderr
+
+
+def test_the_summary_of_a_run_to_a_table_has_no_stray_comma(tmp_path):
+    run = _cli("run", fmu_path("Plant"), "--stop-time", "0.5", "-o", tmp_path / "p.csv")
+    assert run.returncode == 0, run.stderr
+    line = next(l for l in run.stdout.splitlines() if "real time)" in l)
+    assert line.endswith(f"real time) -> {tmp_path / 'p.csv'}"), line

@@ -128,3 +128,7 @@ def test_an_installed_copy_whose_cache_cannot_be_written_says_so_in_one_line(whe
                            timeout=600)
     assert built.returncode == 1 and "Traceback" not in built.stderr, built.stderr
     assert "cannot write the FMU folder" in built.stderr and "set XDG_CACHE_HOME to a writable folder" in built.stderr
+    # the installed builder's help names itself and the cache, not the checkout's script and folder
+    said = _run([py, "-m", "build_fmus", "--help"], work, env).stdout
+    assert "usage: python -m build_fmus" in said and "the user's cache" in said
+    assert "build_fmus.py" not in said and "checkout" not in said

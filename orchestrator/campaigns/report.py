@@ -49,8 +49,8 @@ def status(out_dir: Path) -> str:
         mean = float(current["wall_s"].mean())
         workers = max(1, current["worker"].nunique())
         left = (missing + counts["fault"] + counts["timeout"] + counts["crashed"]) * mean / workers
-        lines.append(f"time used: {used:.1f} s of case wall time on {workers} workers; "
-                     f"mean {mean:.2f} s per case; about {left:.0f} s left for the cases not ok")
+        lines.append(f"time used: {used:.1f} s of case wall time on {workers} workers; mean {mean:.2f} s per case"
+                     + (f"; about {left:.0f} s left for the cases not ok" if left > 0 else "; none left to run"))
         slow = current.nlargest(min(5, len(current)), "wall_s")
         lines.append("slowest: " + ", ".join(f"#{int(r['index'])} {r['wall_s']:.2f} s" for _, r in slow.iterrows()))
         failed = current[current["status"] != "ok"]
