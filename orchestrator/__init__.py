@@ -17,6 +17,13 @@ It knows nothing about the models it runs; FMU builders plug in through an entry
 """
 __version__ = "0.2.0"
 
+import atexit as _atexit
+
+from .workdirs import remove_folders_of_ended_processes as _remove_folders_of_ended_processes
+
+# The FMU folders of this process's ended children (a pool's terminated workers run no handler)
+_atexit.register(_remove_folders_of_ended_processes)
+
 # Loaded on first use, so that the log writer process (``python -m orchestrator.records.logwriter``)
 # starts without importing fmpy and numpy.
 _EXPORTS = {

@@ -103,3 +103,54 @@ def test_a_worker_that_cannot_store_an_fmu_uses_the_temporary_folder_or_says_why
         _system({"system_key": "k", "experiment": (0.0, 1.0, 0.01, "gauss-seidel"), "system": system,
                  "fmus": {"plant": sha}})
     shipping.unstored.pop(sha, None)
+
+
+UNPACK_AND_WAIT = ("import sys, time; from pathlib import Path; from orchestrator.master.slave import unpacked; "
+                   "print(Path(unpacked(Path(sys.argv[1]))).parent, flush=True); time.sleep(float(sys.argv[2]))")
+
+
+def _unpacker(tmp_path, seconds):
+    from fmu_harness import fmu_path
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-c", UNPACK_AND_WAIT, str(fmu_path("PID")), str(seconds)], cwd=ROOT,
+                            env=env, stdout=subprocess.PIPE, text=True)
+    return proc, Path(proc.stdout.readline().strip())
+
+
+def test_the_unpacked_fmus_of_a_killed_process_are_removed_by_the_next_and_a_live_one_s_kept(tmp_path):
+    live, live_folder = _unpacker(tmp_path, 60)
+    killed, killed_folder = _unpacker(tmp_path, 60)
+    killed.kill()
+    killed.wait()
+    assert killed_folder.is_dir()  # a kill -9 runs no exit handler
+    after, after_folder = _unpacker(tmp_path, 0)
+    after.wait()
+    assert not killed_folder.exists()  # removed by the next process that unpacked
+    assert live_folder.is_dir()  # its owner still runs
+    assert not after_folder.exists()  # a normal exit removes its own
+    live.kill()
+    live.wait()
+
+
+POOL = ("import multiprocessing, sys; from pathlib import Path\n"
+        "import orchestrator  # as reproduce does: the master in the main process, the runs in its pool\n"
+        "def work(path):\n"
+        "    from orchestrator.master.slave import unpacked\n"
+        "    return str(Path(unpacked(Path(path))).parent)\n"
+        "if __name__ == '__main__':\n"
+        "    with multiprocessing.get_context('fork').Pool(2) as pool:\n"
+        "        print('\\n'.join(set(pool.map(work, [sys.argv[1]] * 4))))\n")
+
+
+def test_pool_workers_leave_no_unpacked_fmus(tmp_path):
+    """multiprocessing's workers end through os._exit, past atexit (reproduce's pool left two
+    folders a run)."""
+    from fmu_harness import fmu_path
+    script = tmp_path / "pool.py"
+    script.write_text(POOL)
+    run = subprocess.run([sys.executable, str(script), str(fmu_path("PID"))], cwd=ROOT, capture_output=True, text=True,
+                         env={**os.environ, "TMPDIR": str(tmp_path)}, timeout=300)
+    assert run.returncode == 0, run.stderr
+    folders = [Path(line) for line in run.stdout.split()]
+    assert folders and not any(f.exists() for f in folders), folders
+    assert list(tmp_path.glob("orchestrator_fmus_*")) == []

@@ -10,6 +10,7 @@ table is missing, the public methods are used, slower but the same.
 from __future__ import annotations
 
 import ctypes
+import sys
 import tempfile
 import shutil
 import atexit
@@ -28,6 +29,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
 from ..errors import RunFailed
 from ..status import Status
 from ..systems.archives import unpack
+from ..workdirs import WORKDIR_PREFIX, hold, remove_folders_of_ended_processes
 
 RECORDABLE_CAUSALITIES = ("input", "output", "local")  # parameters are read once, after initialization
 VALUE_TYPES = ("Real", "Integer", "Boolean")
@@ -302,6 +304,7 @@ def _status_of(public):
 # --- unpacked FMUs ----------------------------------------------------------------------------------
 _unpacked: dict[tuple, str] = {}
 _workdir: list[str] = []
+_owner: list = []  # the locked .owner file of this process's folder (orchestrator/workdirs.py)
 
 
 def unpacked(fmu: Path) -> str:
@@ -315,10 +318,21 @@ def unpacked(fmu: Path) -> str:
     folder = _unpacked.get(key)
     if folder is None:
         if not _workdir:
-            _workdir.append(tempfile.mkdtemp(prefix="orchestrator_fmus_"))
+            remove_folders_of_ended_processes()
+            _workdir.append(tempfile.mkdtemp(prefix=WORKDIR_PREFIX))
+            _owner.append(hold(_workdir[0]))
+            _clean_at_the_end_of_a_pool_worker()
         folder = str(unpack(fmu, Path(_workdir[0]) / f"{len(_unpacked)}_{fmu.stem}"))
         _unpacked[key] = folder
     return folder
+
+
+def _clean_at_the_end_of_a_pool_worker() -> None:
+    """A multiprocessing worker leaves through os._exit, past atexit: it runs multiprocessing's
+    own finalizers, so the cleanup is registered there too (where multiprocessing is in use)."""
+    util = sys.modules.get("multiprocessing.util")
+    if util is not None:
+        util.Finalize(None, cleanup, exitpriority=0)
 
 
 @atexit.register
@@ -327,4 +341,8 @@ def cleanup() -> None:
     for folder in _workdir:
         shutil.rmtree(folder, ignore_errors=True)
     _workdir.clear()
+    for f in _owner:
+        f.close()
+    _owner.clear()
+    remove_folders_of_ended_processes()  # and those of children that ended past their own handlers
     _unpacked.clear()
