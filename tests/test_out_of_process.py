@@ -180,15 +180,19 @@ def start_out_of_process_run(tmp_path, extra_env=None):
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 120
     partial = out.with_name(f"{out.name}.{proc.pid}.partial")
-    while time.monotonic() < deadline:
-        found = model_processes(proc.pid)
-        if len(found) == 4 and partial.exists() and partial.stat().st_size > 150_000:
-            return proc, out, found
-        if proc.poll() is not None:
-            pytest.fail(f"run ended early: {proc.communicate()}")
-        time.sleep(0.05)
-    proc.kill()
-    pytest.fail("the run did not start its four model processes and its log within 120 s")
+    try:
+        while time.monotonic() < deadline:
+            found = model_processes(proc.pid)
+            if len(found) == 4 and partial.exists() and partial.stat().st_size > 150_000:
+                return proc, out, found
+            if proc.poll() is not None:
+                pytest.fail(f"run ended early: {proc.communicate()}")
+            time.sleep(0.05)
+        pytest.fail("the run did not start its four model processes and its log within 120 s")
+    except BaseException:
+        os.killpg(proc.pid, signal.SIGKILL)  # a failed start leaves no run behind (its model processes follow)
+        proc.wait()
+        raise
 
 
 def test_a_killed_model_process_ends_the_run_within_two_seconds_with_its_cause_and_the_log(tmp_path):
