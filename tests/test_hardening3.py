@@ -82,3 +82,29 @@ def test_the_summary_of_a_run_to_a_table_has_no_stray_comma(tmp_path):
     assert run.returncode == 0, run.stderr
     line = next(l for l in run.stdout.splitlines() if "real time)" in l)
     assert line.endswith(f"real time) -> {tmp_path / 'p.csv'}"), line
+
+
+def test_one_fmu_without_a_step_size_steps_as_fmpy_s_simulate_fmu_does(tmp_path):
+    """fmpy steps a co-simulation FMU without a DefaultExperiment stepSize by its own output
+    interval (500 to 1000 steps of a round size): `run X.fmu` takes the same step, so the two agree."""
+    import re
+    import numpy as np
+    import pandas as pd
+    from fmpy import simulate_fmu
+    fmu = tmp_path / "NoStep.fmu"
+    with zipfile.ZipFile(fmu_path("Plant")) as src, zipfile.ZipFile(fmu, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb'\s+stepSize="[^"]*"', b"", data)
+                assert b"stepSize" not in data
+            dst.writestr(item, data)
+    for stop in (7.0, 3.0, 130.0):
+        out = tmp_path / f"run{stop:g}.csv"
+        run = _cli("run", fmu, "--stop-time", stop, "--set", "delta_cmd=0.1", "-q", "-o", out)
+        assert run.returncode == 0, run.stderr
+        ours = pd.read_csv(out)
+        theirs = simulate_fmu(str(fmu), stop_time=stop, start_values={"delta_cmd": 0.1})
+        assert len(ours) == len(theirs), (stop, len(ours), len(theirs))
+        assert np.allclose(ours["time"], theirs["time"], rtol=1e-12, atol=1e-12)
+        assert np.allclose(ours["Plant.psi"], theirs["psi"], rtol=1e-9, atol=1e-12), stop

@@ -167,10 +167,12 @@ def test_one_fmu_alone_uses_its_default_experiment_and_names_what_is_missing(tmp
             dst.writestr(item, data)
     assert main(["run", str(bare), "-o", str(tmp_path / "x.csv"), "-q"]) == 2
     assert "--stop-time" in capsys.readouterr().err
-    # without a stepSize the step is fmpy's default: 10^(round(log10(4)) - 3) = 10 ms; of 400 s, 1 s
-    result = orchestrator.simulate(bare, stop_time=4, record=["Plant.psi"])
-    assert result.completed and result.steps == 400
-    assert orchestrator.simulate(bare, stop_time=400, record=["Plant.psi"]).steps == 400
+    # without a stepSize the step is the one fmpy's simulate_fmu takes, its output interval:
+    # 4 s -> 5 ms (800 steps), 400 s -> 0.5 s (800 steps); fmpy itself is the expectation
+    from fmpy import simulate_fmu
+    for stop in (4.0, 400.0):
+        result = orchestrator.simulate(bare, stop_time=stop, record=["Plant.psi"])
+        assert result.completed and result.steps == len(simulate_fmu(str(bare), stop_time=stop)) - 1 == 800
     assert main(["run", str(bare), "--stop-time", "1", "--set", "Plant.delta_cmd", "-q"]) == 2
     assert "variable=value" in capsys.readouterr().err
     assert main(["run", str(bare), "--stop-time", "1", "--set", "nope=1", "-q", "-o", str(tmp_path / "y.csv")]) == 2

@@ -165,7 +165,7 @@ def from_fmu(path: Path) -> System:
     """One FMU as a system of one component, as ``fmpy simulate`` runs it: the component is named
     by its modelIdentifier, its variables keep their own names, its inputs keep their start values
     (or those set), and the experiment is its DefaultExperiment. Without a stepSize the step is
-    fmpy's default, 10^(round(log10(stop - start)) - 3); without a stopTime it must be given."""
+    fmpy's (``single_fmu_step``); without a stopTime it must be given."""
     from .validate import model_description
     problems = Problems(path)
     try:
@@ -186,8 +186,11 @@ def from_fmu(path: Path) -> System:
 
 
 def single_fmu_step(system: System) -> float:
-    """fmpy's default step for a run without one: a thousandth of the span, rounded to a power of 10."""
-    return 10.0 ** (round(math.log10(system.stop - system.start)) - 3)
+    """fmpy's step for a co-simulation FMU without a DefaultExperiment stepSize: simulate_fmu then
+    steps by its output interval, ``fmpy.util.auto_interval`` of the span (500 to 1000 steps of a
+    round size), so that ``run X.fmu`` equals ``simulate_fmu(X)``."""
+    from fmpy.util import auto_interval
+    return float(auto_interval(system.stop - system.start))
 
 
 def _number(value) -> float:
