@@ -108,3 +108,62 @@ def test_one_fmu_without_a_step_size_steps_as_fmpy_s_simulate_fmu_does(tmp_path)
         assert len(ours) == len(theirs), (stop, len(ours), len(theirs))
         assert np.allclose(ours["time"], theirs["time"], rtol=1e-12, atol=1e-12)
         assert np.allclose(ours["Plant.psi"], theirs["psi"], rtol=1e-9, atol=1e-12), stop
+
+
+def _foreign_mcap(path):
+    """An MCAP log as another tool writes it: JSON messages with optional keys, a text field, and
+    two channels sampled at different times."""
+    import json as _json
+    from mcap.writer import Writer
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        schema = w.register_schema("Reading", "jsonschema", _json.dumps({"type": "object"}).encode())
+        sensor = w.register_channel("/sensor", "json", schema)
+        other = w.register_channel("/other", "json", schema)
+        for t, msg, channel in ((0.0, {"a": 1.0, "b": 2.0}, sensor), (0.5, {"v": 5.0}, other),
+                                (1.0, {"a": 3.0}, sensor), (2.0, {"b": 4.0, "note": "x"}, sensor)):
+            w.add_message(channel, log_time=int(t * 1e9), data=_json.dumps(msg).encode(), publish_time=int(t * 1e9))
+        w.finish()
+
+
+def test_convert_takes_another_tool_s_log_with_optional_keys_and_times_apart(tmp_path):
+    import math
+    import pandas as pd
+    log, table = tmp_path / "theirs.mcap", tmp_path / "theirs.csv"
+    _foreign_mcap(log)
+    run = _cli("convert", log, "-o", table)
+    assert run.returncode == 0 and "Traceback" not in run.stderr, run.stderr
+    got = pd.read_csv(table)
+    assert list(got["time"]) == [0.0, 0.5, 1.0, 2.0]
+    nan = math.nan
+    for column, expected in (("sensor.a", [1.0, nan, 3.0, nan]), ("sensor.b", [2.0, nan, nan, 4.0]),
+                             ("other.v", [nan, 5.0, nan, nan])):
+        assert [None if math.isnan(x) else x for x in got[column]] == [None if math.isnan(x) else x for x in expected]
+    assert "sensor.note" not in got.columns  # text is no table column
+
+
+def test_a_log_recovered_after_kill_9_converts(tmp_path):
+    import os
+    import signal
+    import time
+    import pandas as pd
+    out = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(ROOT / "ssp" / "scenario3.json"), "-o",
+                             str(out), "--stop-time", "100000", "-q"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    partial = out.with_name(f"{out.name}.{proc.pid}.partial")
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (partial.exists() and partial.stat().st_size > 400_000):
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    fixed, table = tmp_path / "fixed.mcap", tmp_path / "fixed.csv"
+    assert _cli("recover", partial, "-o", fixed).returncode == 0
+    run = _cli("convert", fixed, "-o", table)
+    assert run.returncode == 0, run.stderr
+    got = pd.read_csv(table)
+    assert len(got) > 100 and got["time"].is_monotonic_increasing
+    complete = got.dropna()
+    assert len(got) - len(complete) <= 1  # only the last step may be cut between channels
+    assert (complete["time"].diff().dropna().round(9) == 0.01).all()

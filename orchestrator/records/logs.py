@@ -33,16 +33,27 @@ def info(path: Path) -> dict:
 
 
 def read_channels(path: Path, topics: list[str] | None = None) -> dict[str, dict[str, list]]:
-    """``{topic: {field: [values...], "t": [seconds...]}}`` for JSON channels, CRCs checked."""
+    """``{topic: {field: [values...], "t": [seconds...]}}`` for JSON channels, CRCs checked. A
+    field that a message lacks (another tool's messages may have optional keys) is None there:
+    every list of a channel has one item per message."""
     data: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    counts: dict[str, int] = defaultdict(int)
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
             row = json.loads(message.data)
             cols = data[channel.topic]
+            n = counts[channel.topic]
             cols["t"].append(message.log_time / 1e9)
-            for key, value in row.items():
-                cols[key].append(value)
+            for key, value in (row.items() if isinstance(row, dict) else ()):
+                column = cols[key]
+                if len(column) < n:
+                    column.extend([None] * (n - len(column)))  # absent from the messages before
+                column.append(value)
+            counts[channel.topic] = n + 1
+            for column in cols.values():
+                if len(column) < n + 1:
+                    column.append(None)  # absent from this message
     return {k: dict(v) for k, v in data.items()}
 
 

@@ -131,22 +131,27 @@ def read_mcap_table(path: Path, signals: list[str] | None = None) -> tuple[np.nd
         props = json.loads(schemas[channel.schema_id].data or b"{}").get("properties", {})
         for name, prop in props.items():
             units[f"{channel.topic[1:]}.{name}"] = prop.get("unit") if isinstance(prop, dict) else None
-    data = read_channels(path, topics)
-    time, columns = None, {}
-    for topic in topics:
-        fields = data.get(topic)
-        if not fields:
-            continue
-        t = np.asarray(fields.pop("t"), dtype=float)
-        if time is None:
-            time = t
-        elif len(t) != len(time) or not np.array_equal(t, time):
-            raise ValueError(f"{path}: channel {topic} has {len(t)} messages at other times than the first "
-                             f"channel's {len(time)}: not one row per step")
+    data = {topic: fields for topic, fields in read_channels(path, topics).items() if fields}
+    times = {topic: np.asarray(fields.pop("t"), dtype=float) for topic, fields in data.items()}
+    # One row per time any channel has. A log of ours has the same times on every channel; a
+    # recovered one may end mid-step, another tool's may sample channels apart: a channel's
+    # value at a time it has no message for is a missing value (NaN, an empty CSV cell).
+    every = list(times.values())
+    time = every[0] if every and all(np.array_equal(t, every[0]) for t in every) else \
+        np.unique(np.concatenate(every)) if every else np.empty(0)
+    columns = {}
+    for topic, fields in data.items():
+        rows = None if np.array_equal(times[topic], time) else np.searchsorted(time, times[topic])
         for name, values in fields.items():
-            columns[f"{topic[1:]}.{name}"] = np.asarray([np.nan if v is None else v for v in values], dtype=float)
-    if time is None:
-        time = np.empty(0)
+            try:
+                column = np.asarray([np.nan if v is None else v for v in values], dtype=float)
+            except (TypeError, ValueError):
+                continue  # text or structures: no table column (convert keeps the numbers)
+            if rows is not None:
+                full = np.full(len(time), np.nan)
+                full[rows] = column
+                column = full
+            columns[f"{topic[1:]}.{name}"] = column
     if signals:
         whole = {s[:-2] for s in signals if s.endswith(".*")}
         unknown = [s for s in signals if s not in columns and not (s.endswith(".*") and
