@@ -13,6 +13,22 @@ def built_fmus():
     return FMU_DIR
 
 
+@pytest.fixture(scope="session")
+def host(tmp_path_factory):
+    """tests/native/fmi_host.c compiled once: a minimal FMI 2.0 co-simulation host in C, no Python."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler on this machine: the C host cannot be built")
+    import fmpy
+    out = tmp_path_factory.mktemp("host") / "fmi_host"
+    subprocess.run([compiler, "-O1", "-g", "-Wall", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    str(ROOT / "tests" / "native" / "fmi_host.c"), "-o", str(out), "-ldl"], check=True)
+    return out
+
+
 @pytest.fixture
 def fmu():
     """``fmu(name, **parameters)``: an initialized instance of fmus/<name>.fmu, closed after the test."""

@@ -15,7 +15,6 @@ from fmpy import extract, read_model_description
 
 from fmu_harness import ROOT, FmuUnderTest, fmu_path
 
-HOST_SOURCE = ROOT / "tests" / "native" / "fmi_host.c"
 STEPS, H = 1000, 0.01
 # Per FMU: inputs held constant (as start values) and a parameter its FMU refuses at initialization.
 CASES = {
@@ -30,25 +29,14 @@ AWKWARD = "a=b c%41#d'e\"f é"  # '=', a space, '%', '#', quotes, non-ASCII
 
 
 @pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler on this machine: the C host cannot be built")
-    import fmpy
-    out = tmp_path_factory.mktemp("host") / "fmi_host"
-    subprocess.run([compiler, "-O1", "-g", "-Wall", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(HOST_SOURCE),
-                    "-o", str(out), "-ldl"], check=True)
-    return out
-
-
-@pytest.fixture(scope="module")
 def unpacked(tmp_path_factory):
     base = tmp_path_factory.mktemp("fmus") / AWKWARD
     return {name: Path(extract(str(fmu_path(name)), str(base / name))) for name in CASES}
 
 
 def host_args(name, folder, values, outputs, extra=()):
-    md = read_model_description(str(fmu_path(name)))
+    """The C host's arguments for the FMU unpacked in ``folder`` (its own model description)."""
+    md = read_model_description(str(Path(folder) / "modelDescription.xml"))
     vars_ = {v.name: v for v in md.modelVariables}
     args = [str(folder), md.coSimulation.modelIdentifier, md.guid, str(STEPS), str(H)]
     for key, value in values.items():

@@ -12,16 +12,14 @@ import signal
 import subprocess
 import sys
 import time
-import venv
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description, simulate_fmu
 
-from fmu_harness import FMU_DIR, ROOT, fmu_path
+from fmu_harness import ROOT, fmu_path
 from orchestrator.records.logs import info, read_channels
-from test_c_host import CASES, HOST_SOURCE, host_args, real_outputs  # noqa: F401  (host_args: the C host's)
+from test_c_host import CASES, host_args, real_outputs
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
@@ -99,19 +97,11 @@ def test_fmpy_in_another_python_runs_each_fmu_out_of_process_bit_for_bit(other_h
     assert np.array_equal(a, b), np.max(np.abs(a - b))
 
 
-def test_out_of_process_when_asked_in_a_c_host_misuse_refusals_and_results_as_in_process(tmp_path):
+def test_out_of_process_when_asked_in_a_c_host_misuse_refusals_and_results_as_in_process(host, tmp_path):
     """FMU_OUT_OF_PROCESS=1 in the C host: every call crosses to the model process, and the
     answers are the in-process ones, the refusals' words included (a NULL array, a wrong GUID,
     fmi2Reset, a parameter refused at initialization)."""
-    import shutil
     from fmpy import extract
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler: the C host cannot be built")
-    import fmpy
-    host = tmp_path / "fmi_host"
-    subprocess.run([compiler, "-O1", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(HOST_SOURCE), "-o", str(host),
-                    "-ldl"], check=True)
     for name in ("Plant", "Allocator", "Reference"):
         folder = Path(extract(str(fmu_path(name)), str(tmp_path / name)))
         inputs, (parameter, bad) = CASES[name]

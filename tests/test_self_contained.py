@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import glob
 import os
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -20,7 +19,7 @@ from fmpy import extract, read_model_description
 
 import build_fmus
 from fmu_harness import ROOT, FmuUnderTest, fmu_path
-from test_c_host import AWKWARD, CASES, H, HOST_SOURCE, STEPS, real_outputs
+from test_c_host import AWKWARD, CASES, H, STEPS, host_args, real_outputs
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
 
@@ -40,18 +39,6 @@ def self_contained(tmp_path_factory):
     base = tmp_path_factory.mktemp("unpacked") / AWKWARD
     unpacked = {name: Path(extract(str(dest / f"{name}.fmu"), str(base / name))) for name in CASES}
     return {"dest": dest, "unpacked": unpacked}
-
-
-@pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        pytest.skip("no C compiler on this machine: the C host cannot be built")
-    import fmpy
-    out = tmp_path_factory.mktemp("host") / "fmi_host"
-    subprocess.run([compiler, "-O1", "-Wall", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(HOST_SOURCE),
-                    "-o", str(out), "-ldl"], check=True)
-    return out
 
 
 def hidden_paths(no_python_at_all: bool) -> list[str]:
@@ -85,18 +72,6 @@ def on_colleagues_machine(command: list[str], no_python_at_all: bool, env: dict 
 
 def _quote(text: str) -> str:
     return "'" + str(text).replace("'", "'\\''") + "'"
-
-
-def host_args(name, folder, values, outputs, extra=()):
-    md = read_model_description(str(folder / "modelDescription.xml"))
-    vars_ = {v.name: v for v in md.modelVariables}
-    args = [str(folder), md.coSimulation.modelIdentifier, md.guid, str(STEPS), str(H)]
-    for key, value in values.items():
-        v = vars_[key]
-        kind = {"Real": "r", "Integer": "i", "Boolean": "b", "String": "s"}[v.type]
-        args += ["--set", f"{v.valueReference}:{kind}:{int(value) if kind == 'b' else value}"]
-    args += ["--out", ",".join(str(vars_[o].valueReference) for o in outputs)]
-    return args + list(extra)
 
 
 @pytest.fixture(scope="module")

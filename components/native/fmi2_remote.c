@@ -152,13 +152,7 @@ static fmi2Status roundtrip(Remote *r, int call)
     if (channel_spin(&ch->reply, HOST_SPIN_US, 1))
         goto answered;
     for (;;) {
-        struct timespec until;
-        clock_gettime(CLOCK_MONOTONIC, &until);
-        until.tv_nsec += 50 * 1000 * 1000;
-        if (until.tv_nsec >= 1000000000L) {
-            until.tv_sec += 1;
-            until.tv_nsec -= 1000000000L;
-        }
+        struct timespec until = channel_deadline(50);
         if (sem_clockwait(&ch->reply, CLOCK_MONOTONIC, &until) == 0)
             break;
         if (errno == EINTR)

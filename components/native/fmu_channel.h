@@ -22,6 +22,17 @@
 #include <sched.h>
 #include <time.h>
 
+/* CLOCK_MONOTONIC now + ms milliseconds, for sem_clockwait. */
+static inline struct timespec channel_deadline(long ms)
+{
+    struct timespec until;
+    clock_gettime(CLOCK_MONOTONIC, &until);
+    until.tv_nsec += ms * 1000L * 1000L;
+    until.tv_sec += until.tv_nsec / 1000000000L;
+    until.tv_nsec %= 1000000000L;
+    return until;
+}
+
 /* Wait for `sem` awake for up to `spin_us` microseconds before sleeping on it: waking a sleeping
  * process costs tens of microseconds on these machines, more than a step of the models. 1 if it
  * was taken while awake. */

@@ -292,13 +292,7 @@ int main(int argc, char **argv)
         return 2;
     }
     for (;;) {
-        struct timespec until;
-        clock_gettime(CLOCK_MONOTONIC, &until);
-        until.tv_nsec += 200 * 1000 * 1000;
-        if (until.tv_nsec >= 1000000000L) {
-            until.tv_sec += 1;
-            until.tv_nsec -= 1000000000L;
-        }
+        struct timespec until = channel_deadline(200);
         int got = channel_spin(&ch->request, SERVER_SPIN_US, 1);
         if (!got && sem_clockwait(&ch->request, CLOCK_MONOTONIC, &until) != 0) {
             if (getppid() != parent) /* the host is gone: so is its instance */

@@ -4,7 +4,6 @@
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
 import tempfile
@@ -12,17 +11,11 @@ from pathlib import Path
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from ..records.mcap_logger import sha256_file
+
 FMU_FOLDER = "orchestrator-fmus"
 local_fmus: dict[str, Path] = {}  # in a worker process: sha256 -> its copy, filled by FmuStore
 unstored: dict[str, str] = {}     # in a worker process: sha256 -> why no copy could be written
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 class FmuStore(WorkerPlugin):
@@ -46,7 +39,7 @@ class FmuStore(WorkerPlugin):
                 target = base / sha / name
                 try:
                     if target.is_file():
-                        if sha256_of(target) == sha:
+                        if sha256_file(target) == sha:
                             break
                         print(f"orchestrator: {target} is not the FMU its name promises (its sha256 differs): "
                               f"written again", file=sys.stderr)

@@ -75,8 +75,8 @@ def library():
             if path.parent == PREBUILT:
                 if not path.is_file():
                     continue
-            elif not (path.is_file() and verified(path)):
-                if path.is_file() and verified(path) is False:
+            elif not (path.is_file() and (state := verified(path))):
+                if path.is_file() and state is False:
                     print(f"orchestrator: the C stepper {path} is not the library compiled there (damaged or "
                           f"replaced): compiled again", file=sys.stderr)
                 if not compile_to(path):

@@ -137,11 +137,11 @@ def read_mcap_table(path: Path, signals: list[str] | None = None) -> tuple[np.nd
     # recovered one may end mid-step, another tool's may sample channels apart: a channel's
     # value at a time it has no message for is a missing value (NaN, an empty CSV cell).
     every = list(times.values())
-    time = every[0] if every and all(np.array_equal(t, every[0]) for t in every) else \
-        np.unique(np.concatenate(every)) if every else np.empty(0)
+    aligned = all(np.array_equal(t, every[0]) for t in every)
+    time = np.empty(0) if not every else every[0] if aligned else np.unique(np.concatenate(every))
     columns = {}
     for topic, fields in data.items():
-        rows = None if np.array_equal(times[topic], time) else np.searchsorted(time, times[topic])
+        rows = None if aligned else np.searchsorted(time, times[topic])
         for name, values in fields.items():
             try:
                 column = np.asarray([np.nan if v is None else v for v in values], dtype=float)
