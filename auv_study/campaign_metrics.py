@@ -8,7 +8,7 @@ settling to count.
 from __future__ import annotations
 
 from orchestrator.analysis import DEFAULT_HOLD_S
-from orchestrator.campaigns.metrics import quantity
+from orchestrator.campaigns.metrics import seconds
 
 from .metrics import Metrics, result_metrics
 
@@ -24,7 +24,7 @@ class HeadingStep:
 
     def compute(self, result, spec: dict):
         window = (spec.get("after", float(result.time[0])), spec.get("before", float(result.time[-1])))
-        m = result_metrics(result, window, quantity(spec.get("hold", DEFAULT_HOLD_S), "hold"))
+        m = result_metrics(result, window, seconds(spec.get("hold", DEFAULT_HOLD_S), "hold"))
         if "field" in spec:
             return getattr(m, spec["field"])
         return {f: float(getattr(m, f)) for f in NUMBER_FIELDS}

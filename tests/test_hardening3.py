@@ -7,6 +7,7 @@ import subprocess
 import sys
 import zipfile
 
+import numpy as np
 import pytest
 
 from fmu_harness import ROOT, fmu_path
@@ -167,3 +168,65 @@ def test_a_log_recovered_after_kill_9_converts(tmp_path):
     complete = got.dropna()
     assert len(got) - len(complete) <= 1  # only the last step may be cut between channels
     assert (complete["time"].diff().dropna().round(9) == 0.01).all()
+
+
+def _scenario1_with(tmp_path, **output):
+    """scenario 1 with absolute FMU paths and the given output section, written in tmp_path."""
+    import json
+    doc = json.loads((ROOT / "ssp" / "scenario1.json").read_text())
+    for c in doc["components"]:
+        c["fmu"] = str((ROOT / "ssp" / c["fmu"]).resolve())
+    doc["output"] = output
+    path = tmp_path / f"scenario1_{'_'.join(map(str, output.values())) or 'plain'}.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_a_campaign_s_metrics_read_every_step_whatever_the_log_keeps(tmp_path):
+    """output_interval thins the log only: ripple, settling and max of every 7th step differ from
+    every step's (the independent expectation is the same campaign logged at every step)."""
+    import json
+    from orchestrator import campaigns
+    metrics = [
+        {"name": "r_max", "kind": "max", "signal": "plant.r"},
+        {"name": "ripple_deg", "kind": "ripple", "signal": "plant.psi", "reference": "reference.psi_d",
+         "window": "2 s", "unit": "deg"},
+        {"name": "settle_s", "kind": "settling_time", "signal": "plant.psi", "reference": "reference.psi_d",
+         "band": "0.5 deg", "hold": "1 s"},
+        {"name": "delta_tv", "kind": "total_variation", "signal": "allocator.delta_cmd", "limit": "30 deg"},
+    ]
+    rows = {}
+    for every in (1, 7):
+        system = _scenario1_with(tmp_path, output_interval=every)
+        doc = {"name": f"every{every}", "system": str(system), "stop_time": 12.0,
+               "factors": {"turn_deg": {"values": [20.0, 35.0]}},
+               "set": {"reference.heading_table_deg": "0 {turn_deg}"},
+               "design": {"type": "grid"}, "metrics": metrics, "keep_logs": "none"}
+        spec = tmp_path / f"campaign{every}.json"
+        spec.write_text(json.dumps(doc))
+        c = campaigns.load(spec)
+        counts = campaigns.run(c, tmp_path / f"out{every}", workers=1, progress=False, announce=lambda t: None)
+        assert counts["ok"] == 2, counts
+        rows[every] = campaigns.read_rows(tmp_path / f"out{every}").sort_values("turn_deg")
+    names = [m["name"] for m in metrics]
+    one, seven = rows[1][names].to_numpy(), rows[7][names].to_numpy()
+    assert np.isfinite(one).all(), one
+    np.testing.assert_array_equal(one, seven)
+
+
+@pytest.mark.parametrize("key, value", [("hold", "5 m/s"), ("window", "16 deg"), ("hold", "2 rad")])
+def test_a_metric_s_hold_or_window_is_a_time(key, value):
+    from orchestrator.campaigns.metrics import MetricError, check
+    spec = {"kind": "ripple", "signal": "plant.psi", "window": "16 s", key: value}
+    with pytest.raises(MetricError) as err:
+        check(spec, "$.metrics[0]")
+    assert f"$.metrics[0].{key}" in str(err.value) and "not a unit of this quantity" in str(err.value)
+    assert "s, ms, min" in str(err.value)
+
+
+@pytest.mark.parametrize("key, value, expected", [("hold", "500 ms", 0.5), ("window", "2 min", 120.0),
+                                                  ("hold", 3, 3.0), ("window", "16 s", 16.0)])
+def test_a_metric_s_time_takes_time_units(key, value, expected):
+    from orchestrator.campaigns.metrics import check, seconds
+    check({"kind": "ripple", "signal": "plant.psi", "window": "16 s", key: value}, "$.metrics[0]")
+    assert seconds(value, key) == expected

@@ -37,6 +37,7 @@ NEEDS_REFERENCE = ("settling_time", "overshoot")
 NEEDS_BAND = ("settling_time",)
 NEEDS_LIMIT = ("fraction_at_limit",)
 NEEDS_WINDOW = ("ripple",)
+TIME_UNITS = ("1", "s", "ms", "min")  # what a "hold" or a "window" may carry: it is a time
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S*)\s*$")
 
 
@@ -44,8 +45,8 @@ class MetricError(ValueError):
     pass
 
 
-def quantity(value, what: str) -> float:
-    """A number, or a text "<number> <unit>" with a unit of UNITS, in SI units."""
+def quantity(value, what: str, units: tuple[str, ...] = tuple(UNITS)) -> float:
+    """A number, or a text "<number> <unit>" with a unit of ``units`` (of UNITS), in SI units."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         if not math.isfinite(value):
             raise MetricError(f"{what} = {value!r}: valid is a finite number")
@@ -56,7 +57,15 @@ def quantity(value, what: str) -> float:
     number, unit = float(m.group(1)), m.group(2) or "1"
     if unit not in UNITS:
         raise MetricError(f"{what} = {value!r}: unknown unit {unit!r}; units: {', '.join(UNITS)}")
+    if unit not in units:
+        raise MetricError(f"{what} = {value!r}: {unit!r} is not a unit of this quantity; valid: a number "
+                          f"or one of {', '.join(u for u in units if u != '1')}")
     return number * UNITS[unit]
+
+
+def seconds(value, what: str) -> float:
+    """A time: a number of seconds, or a text with a time unit ("5 s", "500 ms")."""
+    return quantity(value, what, TIME_UNITS)
 
 
 @lru_cache(maxsize=1)
@@ -102,7 +111,7 @@ def check(spec: dict, where: str, known_signals=None) -> None:
                                       f"(an input, output or local Real, Integer or Boolean)")
     for key in ("hold", "window"):  # times, for the generic kinds and for other packages' kinds alike
         if key in spec:
-            value = quantity(spec[key], f"{where}.{key}")
+            value = seconds(spec[key], f"{where}.{key}")
             if not (value >= 0 if key == "hold" else value > 0):
                 raise MetricError(f"{where}.{key} = {spec[key]!r}: valid is a time "
                                   f"{'>= 0' if key == 'hold' else '> 0'}, e.g. \"5 s\"")
@@ -169,10 +178,10 @@ def _one(result, spec):
     elif kind == "iae":
         v = integral(t, np.abs(y - (ref if ref is not None else 0.0)))
     elif kind == "settling_time":
-        hold = quantity(spec.get("hold", DEFAULT_HOLD_S), "hold")
+        hold = seconds(spec.get("hold", DEFAULT_HOLD_S), "hold")
         return settling_time(t, y, ref[-1], quantity(spec["band"], "band"), hold) / scale
     elif kind == "ripple":
-        return ripple(t, y - (ref if ref is not None else 0.0), quantity(spec["window"], "window")) / scale
+        return ripple(t, y - (ref if ref is not None else 0.0), seconds(spec["window"], "window")) / scale
     elif kind == "overshoot":
         return overshoot(y, y[0], ref[-1])
     elif kind == "fraction_at_limit":

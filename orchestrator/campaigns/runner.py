@@ -86,6 +86,7 @@ def run_case(payload: dict) -> dict:
     """One case: simulate, compute the metrics, return its row."""
     from ..api import TIMEOUT, simulate
     from ..errors import InvalidSystem
+    from ..master.observers import Recorder
 
     import tempfile
     case = payload["case"]
@@ -98,7 +99,9 @@ def run_case(payload: dict) -> dict:
         log = Path(scratch) / name
     try:
         system = _system(payload).with_parameters(case["parameters"])
-        result = simulate(system, record=payload["signals"], output=log, build=False,
+        # The metrics read every step, whatever output.output_interval keeps in the log.
+        every_step = Recorder(payload["signals"], every=1)
+        result = simulate(system, record=None, observers=[every_step], output=log, build=False,
                           timeout=payload["timeout_s"], handle_signals=False)
         if not result.completed:
             row["status"] = "timeout" if result.reason.startswith(TIMEOUT) else "fault"
