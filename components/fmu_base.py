@@ -318,6 +318,9 @@ class AuvSlave(Fmi2Slave):
         self._inputs, self._input_values, self._real_parameters = table.inputs, table.input_values, table.real_parameters
         self._step_results, self._result_values = table.real_results, table.real_result_values
         self._shimmed_store = False
+        # Strings always reach Python (the native store holds numbers only): which ones the host
+        # set, so that a model can tell "given equal to the default" from "not given".
+        self.strings_set_by_host: set[str] = set()
 
     def register_variable(self, var, nested: bool = True):
         raise TypeError(f"{type(self).__name__}: declare variable {var.name!r} in VARIABLES (the variables "
@@ -458,6 +461,8 @@ class AuvSlave(Fmi2Slave):
         except KeyError:
             return refuse(vrs, values)
         d.update(zip(attributes, values))
+        if kind is String:
+            self.strings_set_by_host.update(attributes)
 
     def _get_fmu_state(self):
         d = self.__dict__

@@ -366,7 +366,7 @@ class Reference(AuvSlave):
         n, text = getattr(self, f"{prefix}_points"), TABLES[prefix][0]
         if not 0 <= n <= TABLE_POINTS:
             raise ParameterError(f"{prefix}_points", n, f"0 (the text table {text}) .. {TABLE_POINTS}")
-        if n and getattr(self, text) != getattr(_REF, text):
+        if n and text in self.strings_set_by_host:  # even when set to its default text
             raise ParameterError(f"{prefix}_points", n, f"0 when {text} is set ({getattr(self, text)!r}): "
                                                         "give the profile one way")
         return tuple((getattr(self, f"{prefix}_time_{k}"), getattr(self, f"{prefix}_value_{k}"))

@@ -41,6 +41,8 @@ BAD_PARAMETERS = [
      "a time after heading_time_1"),
     ("Reference", {"heading_points": 17}, "heading_points", "16"),
     ("Reference", {"heading_points": 1, "heading_table_deg": "0 10"}, "heading_points", "one way"),
+    # the text set to its own default is given too: the host's set is what counts, not the value
+    ("Reference", {"speed_points": 1, "speed_table": "0 0.4; 40 0.8"}, "speed_points", "one way"),
     ("Reference", {"speed_points": 1, "speed_value_1": -0.2}, "speed_value_1", ">= 0"),
     ("Reference", {"heading_points": 1, "heading_value_1": NAN}, "heading_value_1", "finite"),
     ("Reference", {"heading_table_deg": "0 30; 10"}, "heading_table_deg", "pairs"),
