@@ -207,13 +207,33 @@ def portable_parameters(name: str, parameters: dict) -> dict:
 
 
 def builds_into(folder: Path) -> bool:
-    """Only into this project's checkout or its user cache (never site-packages): a system naming
+    """Only into this project's checkout, its user cache or a folder it made (one holding its
+    stamp: `auv_study examples` makes DIR/fmus so); never site-packages: a system naming
     /elsewhere/Plant.fmu gets "FMU not found", not a folder made and an FMU built where nobody asked."""
     try:
         folder = Path(folder).resolve()
-        return (in_checkout() and folder.is_relative_to(HERE)) or folder == user_cache().resolve()
+        return ((in_checkout() and folder.is_relative_to(HERE)) or folder == user_cache().resolve()
+                or (folder / STAMP).is_file())
     except (OSError, ValueError):
         return False
+
+
+def prepare_folder(dest: Path, copy_from: Path | None = None) -> list[str]:
+    """Make ``dest`` a folder this builder builds into (its stamp), with the FMUs of ``copy_from``
+    that are current copied in (no build needed for those); returns the names copied."""
+    dest.mkdir(parents=True, exist_ok=True)
+    stamp = _read_stamp(dest)
+    copied = []
+    if copy_from is not None and copy_from.resolve() != dest.resolve():
+        theirs = _read_stamp(copy_from)
+        for name in sorted(set(FMU_NAMES) - set(outdated(copy_from))):
+            target = dest / f"{name}.fmu"
+            shutil.copyfile(copy_from / f"{name}.fmu", target.with_suffix(".fmu.tmp"))
+            os.replace(target.with_suffix(".fmu.tmp"), target)
+            stamp[name] = theirs[name]
+            copied.append(name)
+    (dest / STAMP).write_text(json.dumps(stamp, indent=1, sort_keys=True) + "\n")
+    return copied
 
 
 def _runtime_record(fmu: Path) -> tuple[dict[str, list[str]], str | None]:

@@ -94,18 +94,27 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_examples(args) -> int:
-    from .examples import write
+    from .examples import FMU_FOLDER, write
 
     if refused_folder(args.output):
         return EXIT_INVALID
+    folder = Path(args.output)
     try:
-        written = write(Path(args.output))
+        written = write(folder, force=args.force)
     except OSError as err:
         print(f"error: cannot write into {str(args.output)[:200]}: {err}", file=sys.stderr)
         return EXIT_INVALID
-    systems = [p for p in written if p.parent == Path(args.output)]
-    print(f"wrote {len(systems)} scenario files and {len(written) - len(systems)} campaign files into "
-          f"{args.output}; run one: python -m orchestrator run {Path(args.output) / 'scenario3.json'}")
+    systems = [p for p in written.files if p.parent == folder]
+    fmus = (f"its {FMU_FOLDER}/ holds the {len(written.fmus_copied)} FMUs already built" if written.fmus_copied
+            else f"the FMUs are built into its {FMU_FOLDER}/ on first use")
+    print(f"wrote {len(systems)} scenario files and {len(written.files) - len(systems)} campaign files into "
+          f"{args.output} ({fmus}); run one: python -m orchestrator run {folder / 'scenario3.json'}")
+    if written.kept:
+        names = ", ".join(str(p.relative_to(folder)) for p in written.kept[:5])
+        more = f" and {len(written.kept) - 5} more" if len(written.kept) > 5 else ""
+        plural = "s" if len(written.kept) > 1 else ""
+        print(f"kept {len(written.kept)} file{plural} changed since written ({names}{more}): "
+              f"--force replaces them with the shipped ones", file=sys.stderr)
     return 0
 
 
@@ -205,8 +214,10 @@ def parser() -> argparse.ArgumentParser:
 
     exa = sub.add_parser("examples", help="write the scenario and campaign files into a folder, to run from there")
     exa.add_argument("-o", "--output", required=True, metavar="DIR",
-                     help="the folder (its campaigns/ beside the scenarios); each file's FMUs are those built "
-                          "by `python -m build_fmus` (the checkout's fmus/ or the user's cache)")
+                     help="the folder (its campaigns/ beside the scenarios, the FMUs in its fmus/, built "
+                          "there on first use)")
+    exa.add_argument("--force", action="store_true",
+                     help="replace files changed since they were written (kept and named otherwise)")
     exa.set_defaults(func=cmd_examples)
 
     rep = sub.add_parser("reproduce", help="all scenarios and controllers: figures, metrics, claims")

@@ -60,8 +60,12 @@ def build_hint(fmu: Path) -> str:
     known = [b for b in builders() if fmu.suffix == ".fmu" and fmu.stem in tuple(b.names())]
     if known:
         return (f"{fmu.name} is built by `{_command(known[0])}` into its project's FMU folder, not into "
-                f"{fmu.parent}; check the path, which is relative to the system file")
-    return "check the path, which is relative to the system file"
+                f"{fmu.parent}; {PATH_HINT}")
+    return PATH_HINT
+
+
+# the FMU's path as given in the system file, which may have been absolute
+PATH_HINT = "check the path (a relative one is read from the system file's folder)"
 
 
 def portable_parameters(fmu: Path, parameters: dict, variables: set[str]) -> dict:

@@ -230,3 +230,59 @@ def test_a_metric_s_time_takes_time_units(key, value, expected):
     from orchestrator.campaigns.metrics import check, seconds
     check({"kind": "ripple", "signal": "plant.psi", "window": "16 s", key: value}, "$.metrics[0]")
     assert seconds(value, key) == expected
+
+
+def test_an_examples_folder_carries_its_fmus_and_runs_moved_under_another_cache(tmp_path):
+    """`examples -o DIR` names DIR/fmus relative to its files: moved elsewhere, with its FMUs
+    removed and XDG_CACHE_HOME pointing at a folder that does not exist, the run builds them there."""
+    import json
+    import os
+    import shutil
+    _cli("examples", "-o", str(tmp_path / "ex"), module="auv_study")
+    doc = json.loads((tmp_path / "ex" / "scenario3.json").read_text())
+    assert {c["fmu"] for c in doc["components"]} == {"fmus/Reference.fmu", "fmus/SMC.fmu", "fmus/Allocator.fmu",
+                                                    "fmus/Plant.fmu"}
+    moved = tmp_path / "elsewhere" / "ex"
+    shutil.move(str(tmp_path / "ex"), str(moved))
+    for fmu in (moved / "fmus").glob("*.fmu"):
+        fmu.unlink()
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "no-such-cache")}
+    run = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(moved / "scenario3.json"), "--stop-time",
+                          "2", "-o", str(tmp_path / "s3.csv"), "-q"], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert (moved / "fmus" / "Plant.fmu").is_file()
+    assert not (tmp_path / "no-such-cache" / "auv-heading-cosim").exists()  # (the C stepper may be cached there)
+
+
+def test_examples_written_again_keeps_the_files_the_user_edited(tmp_path):
+    ex = tmp_path / "ex"
+    _cli("examples", "-o", str(ex), module="auv_study")
+    shipped = (ex / "scenario3.json").read_text()
+    (ex / "scenario3.json").write_text(shipped.replace('"stop": 80.0', '"stop": 12.0'))  # the user's edit
+    (ex / "scenario1.json").write_text("{}")                                               # another
+    (ex / "scenario2.json").unlink()                                                       # one removed
+    again = _cli("examples", "-o", str(ex), module="auv_study")
+    assert again.returncode == 0
+    assert '"stop": 12.0' in (ex / "scenario3.json").read_text() and (ex / "scenario1.json").read_text() == "{}"
+    assert (ex / "scenario2.json").is_file()  # not edited, only missing: written again
+    assert "kept 2 files changed since written (scenario1.json, scenario3.json)" in again.stderr, again.stderr
+    assert "--force" in again.stderr
+    forced = _cli("examples", "-o", str(ex), "--force", module="auv_study")
+    assert forced.returncode == 0 and (ex / "scenario3.json").read_text() == shipped and "kept" not in forced.stderr
+    # a folder that held a file of the same name before examples ever wrote there: kept too
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "scenario3.json").write_text("mine")
+    _cli("examples", "-o", str(other), module="auv_study")
+    assert (other / "scenario3.json").read_text() == "mine"
+
+
+def test_a_missing_fmu_at_an_absolute_path_is_not_called_relative(tmp_path):
+    import json
+    doc = json.loads((ROOT / "ssp" / "scenario1.json").read_text())
+    doc["components"][3]["fmu"] = str(tmp_path / "gone" / "Plant.fmu")
+    (tmp_path / "s.json").write_text(json.dumps(doc))
+    said = _cli("validate", str(tmp_path / "s.json"))
+    assert said.returncode == 2 and "FMU not found" in said.stderr + said.stdout
+    assert "which is relative to the system file" not in said.stderr + said.stdout

@@ -85,7 +85,7 @@ def test_missing_fmu_says_how_to_build_it(tmp_path, capsys):
     code, err = validate(system_file(tmp_path, edit), capsys)
     assert code == 2
     assert "$.components[1].fmu: FMU not found" in err and "python build_fmus.py" in err
-    assert "$.components[2].fmu: FMU not found" in err and "relative to the system file" in err
+    assert "$.components[2].fmu: FMU not found" in err and "a relative one is read from the system file's folder" in err
 
 
 def test_unknown_component_suggests_the_nearest_name(tmp_path, capsys):

@@ -41,8 +41,8 @@ def test_the_wheel_runs_everything_from_an_empty_folder(installed):
     # the main job, from the shipped files; the FMUs are built into the user's cache on first use
     out = _run([py, "-m", "orchestrator", "run", "ex/scenario3.json"], work, env)
     assert "-> runs/scenario3.mcap" in out.stdout and (work / "runs" / "scenario3.mcap").is_file()
-    fmus = installed["cache"] / "auv-heading-cosim" / "fmus"
-    assert (fmus / "Plant.fmu").is_file()
+    fmus = work / "ex" / "fmus"  # the examples folder carries its FMUs, whatever the cache
+    assert (fmus / "Plant.fmu").is_file() and not (installed["cache"] / "auv-heading-cosim").exists()
 
     # a system's run to CSV, bit for bit the API's values in the same install
     _run([py, "-m", "orchestrator", "run", "ex/scenario3.json", "--stop-time", "20", "-o", "s3.csv", "-q"], work, env)
@@ -96,7 +96,7 @@ def test_the_wheel_needs_no_compiler_for_its_fmus_the_stepper_or_self_contained_
                env)
     said = [line for line in run.stderr.splitlines() if not line.startswith("building ")]
     assert said == [], run.stderr  # no fallback said: nothing fell back
-    stamp = json.loads((tmp_path / "cache" / "auv-heading-cosim" / "fmus" / ".build-stamp.json").read_text())
+    stamp = json.loads((work / "ex" / "fmus" / ".build-stamp.json").read_text())
     assert {entry["binary"] for entry in stamp.values()} == {"native"}, stamp
     stepper = _run([py, "-c", "from orchestrator.master import stepper; lib = stepper.library(); "
                               "print(lib is not None and '/prebuilt/' in lib._name)"], work, env)
@@ -119,8 +119,13 @@ def test_an_installed_copy_whose_cache_cannot_be_written_says_so_in_one_line(whe
     work = tmp_path / "work"
     work.mkdir()
     _run([py, "-m", "auv_study", "examples", "-o", "ex"], work, env)
+    # a system naming the FMUs of the user's cache, as the study's commands do
+    doc = json.loads((work / "ex" / "scenario3.json").read_text())
+    for c in doc["components"]:
+        c["fmu"] = str(blocker / "auv-heading-cosim" / "fmus" / Path(c["fmu"]).name)
+    (work / "cached.json").write_text(json.dumps(doc))
     import subprocess
-    run = subprocess.run([str(py), "-m", "orchestrator", "run", "ex/scenario3.json", "-q"], cwd=work, env=env,
+    run = subprocess.run([str(py), "-m", "orchestrator", "run", "cached.json", "-q"], cwd=work, env=env,
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr
     assert "cannot be built into" in run.stderr and "Not a directory" in run.stderr, run.stderr
