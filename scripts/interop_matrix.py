@@ -1,7 +1,10 @@
 """Generate the interop matrix of docs/interop.md from real runs: every FMU and exported system
 through every third-party tool available here.
 
-    python scripts/interop_matrix.py [-o docs/interop-matrix.md]
+    python scripts/interop_matrix.py [-o FILE] [--partial]
+
+It writes docs/interop-matrix.md only where every tool is installed (or with --partial): on a
+machine without one, runs/interop-matrix.md, so that the tracked page keeps every tool's cells.
 
 Each cell is the outcome of a check this script ran just now; nothing is typed by hand.
 """
@@ -101,9 +104,16 @@ def omsimulator_cli_alone(fmu: Path, tmp: Path):
     return f"`env -i`, {len(t)} samples"
 
 
+TRACKED = ROOT / "docs" / "interop-matrix.md"   # the page the docs link to
+PARTIAL = ROOT / "runs" / "interop-matrix.md"   # where a machine with a tool missing writes
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("-o", "--output", type=Path, default=ROOT / "docs" / "interop-matrix.md")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help=f"default {TRACKED.relative_to(ROOT)} when every tool is here, else {PARTIAL.relative_to(ROOT)}")
+    p.add_argument("--partial", action="store_true",
+                   help=f"write {TRACKED.relative_to(ROOT)} even with a tool missing (its cells say so)")
     args = p.parse_args(argv)
     build_fmus.build(ROOT / "fmus", quiet=True)
     fmus = [ROOT / "fmus" / f"{n}.fmu" for n in build_fmus.FMU_NAMES]
@@ -203,8 +213,16 @@ def main(argv=None) -> int:
         *["| " + " | ".join(r) + " |" for r in system_rows],
         "",
     ]
-    args.output.write_text("\n".join(lines))
-    print(f"wrote {args.output}")
+    output = args.output
+    if output is None:
+        # the tracked page shows every tool: a machine without one must not replace it with gaps
+        output = TRACKED if have_oms or args.partial else PARTIAL
+        if output == PARTIAL:
+            print(f"OMSimulator is not installed here (docs/interop.md says how to build it): writing {PARTIAL}, "
+                  f"not {TRACKED} (--partial writes that too)", file=sys.stderr)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text("\n".join(lines))
+    print(f"wrote {output}")
     failed = sum("FAIL" in cell for row in rows + system_rows for cell in row)
     return 1 if failed else 0
 

@@ -286,3 +286,18 @@ def test_a_missing_fmu_at_an_absolute_path_is_not_called_relative(tmp_path):
     said = _cli("validate", str(tmp_path / "s.json"))
     assert said.returncode == 2 and "FMU not found" in said.stderr + said.stdout
     assert "which is relative to the system file" not in said.stderr + said.stdout
+
+
+def test_the_interop_matrix_keeps_the_tracked_page_on_a_machine_without_a_tool():
+    from orchestrator.export import omsimulator
+    if not omsimulator.available():
+        pytest.skip("OMSimulator is installed here: the script would write the tracked page, as it should")
+    tracked = ROOT / "docs" / "interop-matrix.md"
+    before = tracked.read_bytes()
+    run = subprocess.run([sys.executable, str(ROOT / "scripts" / "interop_matrix.py")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=900)
+    assert tracked.read_bytes() == before
+    assert "OMSimulator is not installed here" in run.stderr and "--partial" in run.stderr, run.stderr
+    partial = (ROOT / "runs" / "interop-matrix.md").read_text()
+    assert "not installed here" in partial and "| `Plant.fmu` |" in partial
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]

@@ -6,12 +6,14 @@ or pip's cache: about a minute), then runs ``reproduce`` (a few minutes)."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from fmu_harness import ROOT
 from fmu_harness import run_checked as _run
 
 
@@ -68,6 +70,14 @@ def test_the_wheel_runs_everything_from_an_empty_folder(installed):
         column = "time" if name == "time" else f"Plant.{name}"
         # equal to round-off: fmpy steps by differences of its grid points (tests/test_outputs.py)
         assert np.allclose(ours[column].to_numpy(), values, rtol=1e-12, atol=1e-13), name
+
+    # the README's API example, run as written from this folder
+    readme = (ROOT / "README.md").read_text()
+    snippet = readme.split("## Python API", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    _run([py, "-m", "auv_study", "examples", "-o", "work"], work, env)
+    said = _run([py, "-c", snippet + "\nprint('psi', float(psi[-1]), len(df))"], work, env).stdout
+    assert said.startswith("True ") and "psi " in said, said
+    assert abs(float(said.split("psi ")[1].split()[0]) + math.radians(60)) < math.radians(1), said  # on -60 deg
 
     # the paper's comparison, with its figures, from the shipped files
     _run([py, "-m", "auv_study", "reproduce"], work, env, timeout=3000)
