@@ -334,9 +334,17 @@ def cmd_campaign_rerun(args) -> int:
         print(f"error: no case {args.case!r} in {args.dir}: give its index (0..{len(c.cases) - 1}) or its hash",
               file=sys.stderr)
         return EXIT_INVALID
+    from .campaigns.runner import campaign_file_at
+    own = campaign_file_at(Path(args.dir), Path(args.output))
+    if own is not None:
+        print(f"error: -o {args.output}: is the campaign's own {own} in {args.dir}, which the rerun would replace; "
+              f"give another output file, e.g. case{case.index}.mcap", file=sys.stderr)
+        return EXIT_INVALID
     try:
+        from .master.observers import Recorder
+        every_step = Recorder(signals(c.metrics), every=1)  # the metrics as the campaign computed them
         result = simulate(c.system.with_parameters(case.parameters), output=Path(args.output),
-                          record=signals(c.metrics), progress=True, handle_signals=True)
+                          record=None, observers=[every_step], progress=True, handle_signals=True)
     except InvalidSystem as err:  # an output that is a folder, an input, a foreign file
         _print_problems(err.problems)
         return EXIT_INVALID

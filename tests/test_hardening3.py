@@ -301,3 +301,29 @@ def test_the_interop_matrix_keeps_the_tracked_page_on_a_machine_without_a_tool()
     partial = (ROOT / "runs" / "interop-matrix.md").read_text()
     assert "not installed here" in partial and "| `Plant.fmu` |" in partial
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+
+
+def test_a_rerun_never_writes_over_the_campaign_s_own_files(tmp_path):
+    import json
+    import pandas as pd
+    from orchestrator import campaigns
+    doc = {"name": "one", "system": str(_scenario1_with(tmp_path)), "stop_time": 2.0,
+           "factors": {"turn_deg": {"values": [20.0]}}, "set": {"reference.heading_table_deg": "0 {turn_deg}"},
+           "design": {"type": "grid"}, "keep_logs": "all",
+           "metrics": [{"name": "psi_max", "kind": "max", "signal": "plant.psi"}]}
+    (tmp_path / "c.json").write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    assert campaigns.run(campaigns.load(tmp_path / "c.json"), out, workers=1, progress=False,
+                         announce=lambda t: None)["ok"] == 1
+    log = next((out / "logs").glob("*.mcap"))
+    kept = {p: p.read_bytes() for p in (out / "results.parquet", out / "campaign.json", log)}
+    for target in (out / "results.parquet", out / "campaign.json", log, out / "parts" / "x.parquet",
+                   out / "report.md", tmp_path / "out" / ".." / "out" / "results.parquet"):
+        said = _cli("campaign", "rerun", out, "0", "-o", target)
+        assert said.returncode == 2, (target, said.stdout, said.stderr)
+        assert "the campaign's own" in said.stderr and "give another output file" in said.stderr, said.stderr
+    assert {p: p.read_bytes() for p in kept} == kept
+    fine = _cli("campaign", "rerun", out, "0", "-o", out / "case0.mcap")
+    assert fine.returncode == 0, fine.stderr
+    psi_max = float(fine.stdout.split("psi_max = ")[1].split()[0])
+    assert abs(psi_max - pd.read_parquet(out / "results.parquet")["psi_max"].iloc[0]) < 1e-5 * abs(psi_max)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import CAMPAIGN_JSON, STATUSES, read_record, read_rows
+from .runner import CAMPAIGN_JSON, FIGURES, REPORT, STATUSES, read_record, read_rows
 
 
 def load_dir(out_dir: Path):
@@ -108,7 +108,7 @@ def report(out_dir: Path) -> Path:
     record, rows = load_dir(out_dir)
     doc = record["campaign"]
     factors, metrics = columns(record, rows)
-    figures = out_dir / "figures"
+    figures = out_dir / FIGURES
     figures.mkdir(exist_ok=True)
 
     def save(fig, stem: str) -> str:
@@ -127,8 +127,8 @@ def report(out_dir: Path) -> Path:
     ok = rows[rows["status"] == "ok"] if len(rows) else rows
     if not len(ok):
         lines.append("No case finished ok.")
-        (out_dir / "report.md").write_text("\n".join(lines) + "\n")
-        return out_dir / "report.md"
+        (out_dir / REPORT).write_text("\n".join(lines) + "\n")
+        return out_dir / REPORT
 
     lines += ["## Metrics over the cases that finished ok", "",
               "| metric | min | p5 | p50 | p95 | p99 | max | mean |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -218,5 +218,5 @@ def report(out_dir: Path) -> Path:
             lines.append(f"| {int(r['index'])} | " + " | ".join(_fmt(r[f]) for f in factors) +
                          f" | {r['status']} | {str(r['reason'])[:200]} |")
         lines.append("")
-    (out_dir / "report.md").write_text("\n".join(lines) + "\n")
-    return out_dir / "report.md"
+    (out_dir / REPORT).write_text("\n".join(lines) + "\n")
+    return out_dir / REPORT

@@ -40,6 +40,17 @@ from . import metrics as metric_kinds
 FLUSH_ROWS, FLUSH_SECONDS = 16, 2.0
 RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json", "logs"
 SUPERSEDED = "superseded.parquet"
+REPORT, FIGURES = "report.md", "figures"
+OWN = (RESULTS, PARTS, CAMPAIGN_JSON, LOGS, SUPERSEDED, REPORT, FIGURES)  # what a campaign folder holds
+
+
+def campaign_file_at(out_dir: Path, path: Path) -> str | None:
+    """Which of the campaign folder's own files or folders ``path`` is or lies in, or None."""
+    try:
+        inside = Path(path).resolve().relative_to(Path(out_dir).resolve())
+    except (ValueError, OSError):
+        return None
+    return inside.parts[0] if inside.parts and inside.parts[0] in OWN else None
 STATUSES = ("ok", "fault", "timeout", "crashed")
 EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling campaigns.run
 
