@@ -34,19 +34,24 @@ class Run:
         p = self.meta.get("parameters/plant", {})
         return float(p.get("delta_max", math.radians(30))), float(p.get("u_bow_max", 1.0))
 
-    def speed_change(self) -> float | None:
+    def speed_change(self) -> tuple[float, float, float] | None:
+        """(time, speed before, speed after) of the commanded speed's change, or None."""
         ref = self.data["/reference"]
         t = speed_change_time(ref["t"], ref["U_cmd"])
-        return t if math.isfinite(t) else None
+        if not math.isfinite(t):
+            return None
+        return t, float(ref["U_cmd"][0]), float(ref["U_cmd"][-1])
 
 
 def _mark_speed(ax, runs, label: bool) -> None:
-    t = next((r.speed_change() for r in runs if r.speed_change() is not None), None)
-    if t is not None:
+    change = next((r.speed_change() for r in runs if r.speed_change() is not None), None)
+    if change is not None:
+        t, before, after = change
         ax.axvline(t, color="0.4", ls=":", lw=1)
-        if label:
-            ax.annotate("speed 0.4 → 0.8 m/s", (t, 1.0), xycoords=("data", "axes fraction"),
-                        xytext=(4, -12), textcoords="offset points", fontsize=8, color="0.3")
+        if label:  # at the top, on a white box: clear of the curves and of the limit lines
+            ax.annotate(f"speed {before:g} → {after:g} m/s", (t, 1.0), xycoords=("data", "axes fraction"),
+                        xytext=(4, -11), textcoords="offset points", fontsize=8, color="0.3",
+                        bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none"))
 
 
 def plot_scenario(runs: list[Run], out_dir: Path) -> list[Path]:
@@ -102,9 +107,11 @@ def plot_scenario(runs: list[Run], out_dir: Path) -> list[Path]:
         p = r.data["/plant"]
         ax1.plot(p["t"], p["delta"] * DEG, color=r.color, lw=1.1, label=r.label)
         ax2.plot(p["t"], p["u_bow"], color=r.color, lw=1.1, label=r.label)
-    for ax, lim, unit in ((ax1, delta_max * DEG, "rudder angle δ (deg)"), (ax2, bow_max, "bow thruster u_bow (1)")):
+    for ax, lim, unit in ((ax1, delta_max * DEG, "rudder angle δ (deg)"),
+                          (ax2, bow_max, "bow thruster u_bow\n(normalised, ±1: full thrust)")):
         ax.axhline(lim, color="k", ls="--", lw=0.8)
         ax.axhline(-lim, color="k", ls="--", lw=0.8)
+        ax.set_ylim(-1.35 * lim, 1.35 * lim)  # room above the limit for the speed's label
         ax.set_ylabel(unit)
         ax.grid(alpha=0.3)
         _mark_speed(ax, runs, ax is ax1)

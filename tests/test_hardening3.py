@@ -327,3 +327,33 @@ def test_a_rerun_never_writes_over_the_campaign_s_own_files(tmp_path):
     assert fine.returncode == 0, fine.stderr
     psi_max = float(fine.stdout.split("psi_max = ")[1].split()[0])
     assert abs(psi_max - pd.read_parquet(out / "results.parquet")["psi_max"].iloc[0]) < 1e-5 * abs(psi_max)
+
+
+def test_report_labels_carry_the_file_s_names_and_units_and_cell_text_stays_readable():
+    import matplotlib
+    from orchestrator.campaigns.report import _text_colour, factor_label, metric_label
+    doc = {"factors": {"U": {"values": [0.2], "label": "speed U", "unit": "m/s"}, "n": {"values": [1]}},
+           "metrics": [{"name": "settle_s", "kind": "settling_time", "band": "1 deg"},
+                       {"name": "os", "kind": "overshoot", "label": "overshoot"},
+                       {"name": "psi_deg", "kind": "final", "unit": "deg", "label": "final heading"},
+                       {"name": "tv", "kind": "total_variation", "limit": "30 deg"},
+                       {"name": "m", "kind": "mean", "unit": "1"}]}
+    assert factor_label(doc, "U") == "speed U (m/s)" and factor_label(doc, "n") == "n"
+    assert [metric_label(doc, m["name"]) for m in doc["metrics"]] == [
+        "settle_s (s)", "overshoot (%)", "final heading (deg)", "tv (x 30 deg)", "m"]
+    assert metric_label(doc, "first.overshoot_pct") == "first.overshoot_pct"  # another package's field
+    viridis = matplotlib.colormaps["viridis"]
+    assert _text_colour(viridis(1.0)) == "black" and _text_colour(viridis(0.0)) == "white"
+
+
+def test_a_label_names_a_metric_in_reports_only_and_leaves_the_cases_as_they_were(tmp_path):
+    import json
+    from orchestrator import campaigns
+    doc = json.loads((ROOT / "ssp" / "campaigns" / "speed-step.json").read_text())
+    doc["system"] = str(ROOT / "ssp" / "scenario1.json")
+    (tmp_path / "a.json").write_text(json.dumps(doc))
+    for m in doc["metrics"]:
+        m["label"] = m["label"] + " (renamed)"
+    (tmp_path / "b.json").write_text(json.dumps(doc))
+    a, b = campaigns.load(tmp_path / "a.json"), campaigns.load(tmp_path / "b.json")
+    assert [k.key for k in a.cases] == [k.key for k in b.cases]

@@ -36,6 +36,7 @@ class DesignError(ValueError):
 
 class Factor:
     def __init__(self, name: str, spec: dict):
+        # "label" and "unit" only name the factor in reports (the values are the file's as given)
         self.name, self.spec = name, spec
         where = f"$.factors.{name}"
         kinds = [k for k in ("values", "distribution") if k in spec]
@@ -43,7 +44,7 @@ class Factor:
             raise DesignError(f"{where}: give either 'values' or 'distribution', not both")
         if "values" in spec:
             self.kind = "values"
-            extra = sorted(set(spec) - {"values"})
+            extra = sorted(set(spec) - {"values"} - set(DISPLAY))
             if extra:
                 raise DesignError(f"{where}: a factor with 'values' takes nothing else (found {', '.join(extra)})")
             self.values = list(spec["values"])
@@ -98,6 +99,9 @@ class Factor:
             return [self.values[i] for i in idx]
         x = self.dist.ppf(self.u_low + u * (self.u_high - self.u_low))
         return [float(v) for v in np.clip(x, self.low, self.high)]
+
+
+DISPLAY = ("label", "unit")  # what a factor may carry besides its values, for reports
 
 
 def factors(spec: dict) -> list[Factor]:

@@ -61,6 +61,37 @@ def status(out_dir: Path) -> str:
     return "\n".join(lines)
 
 
+# The unit a metric's value has by its kind, where its spec gives none ("1": a pure number)
+KIND_UNITS = {"settling_time": "s", "overshoot": "%", "fraction_at_limit": "share of time"}
+
+
+def factor_label(doc: dict, name: str) -> str:
+    """A factor's axis label: its label (default its key) and its unit, if the file gives one."""
+    spec = doc["factors"].get(name, {})
+    return _with_unit(spec.get("label", name), spec.get("unit"))
+
+
+def metric_label(doc: dict, column: str) -> str:
+    """A metric column's label: its spec's label or name, and the unit of its value."""
+    spec = next((m for m in doc.get("metrics", []) if m["name"] == column), None)
+    if spec is None:  # a field of another package's metric ("<name>.<field>"): named as it is
+        return column
+    unit = spec.get("unit") or KIND_UNITS.get(spec["kind"])
+    if spec["kind"] == "total_variation":
+        unit = f"x {spec['limit']}" if "limit" in spec else unit
+    return _with_unit(spec.get("label", column), unit)
+
+
+def _with_unit(label: str, unit: str | None) -> str:
+    return f"{label} ({unit})" if unit and unit != "1" else label
+
+
+def _text_colour(rgba) -> str:
+    """Black on a light cell, white on a dark one (relative luminance, WCAG)."""
+    r, g, b = (c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgba[:3])
+    return "black" if 0.2126 * r + 0.7152 * g + 0.0722 * b > 0.18 else "white"
+
+
 def _fmt(x) -> str:
     if isinstance(x, (float, np.floating)):
         if not math.isfinite(x):
@@ -173,14 +204,17 @@ def report(out_dir: Path) -> Path:
                 ax.set_xticks(range(table.shape[1]), [_fmt(x) for x in table.columns], rotation=45, fontsize=8)
                 ax.set_yticks(range(table.shape[0]), [_fmt(y) for y in table.index], fontsize=8)
                 for (i, j), val in np.ndenumerate(data):
-                    ax.text(j, i, _fmt(val), ha="center", va="center", fontsize=7, color="w")
-                title = ", ".join(f"{f}={_fmt(v)}" for f, v in zip(rest, facet)) if facet else m
-                ax.set(xlabel=a, ylabel=b, title=title)
-                fig.colorbar(im, ax=ax)
+                    if np.isfinite(val):
+                        ax.text(j, i, _fmt(val), ha="center", va="center", fontsize=7,
+                                color=_text_colour(im.cmap(im.norm(val))))
+                title = (", ".join(f"{factor_label(doc, f)} = {_fmt(v)}" for f, v in zip(rest, facet)) if facet
+                         else metric_label(doc, m))
+                ax.set(xlabel=factor_label(doc, a), ylabel=factor_label(doc, b), title=title)
+                fig.colorbar(im, ax=ax, label=metric_label(doc, m))
             for k in range(n, nrows * ncols):
                 axes[k // ncols][k % ncols].axis("off")
             if facets != [()]:
-                fig.suptitle(m)
+                fig.suptitle(metric_label(doc, m))
             lines.append(save(fig, f"heatmap_{m}"))
         lines.append("")
     else:
@@ -192,10 +226,10 @@ def report(out_dir: Path) -> Path:
                 continue
             fig, axes = plt.subplots(1, 1 + len(numeric), figsize=(3.2 * (1 + len(numeric)), 2.8), squeeze=False)
             axes[0][0].hist(v, bins=min(50, max(5, len(v) // 10)), color="#1f77b4")
-            axes[0][0].set(title=f"{m}: histogram", xlabel=m, ylabel="cases")
+            axes[0][0].set(title=f"{metric_label(doc, m)}: histogram", xlabel=metric_label(doc, m), ylabel="cases")
             for ax, f in zip(axes[0][1:], numeric):
                 ax.scatter(ok[f], ok[m], s=6, alpha=0.6)
-                ax.set(xlabel=f, ylabel=m)
+                ax.set(xlabel=factor_label(doc, f), ylabel=metric_label(doc, m))
             lines.append(save(fig, f"distribution_{m}"))
         lines.append("")
     if doc["design"]["type"] == "saltelli":

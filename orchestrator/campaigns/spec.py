@@ -185,7 +185,9 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True,
                         design=doc["design"], set=doc.get("set", {}), metrics=metric_specs,
                         keep_logs=doc.get("keep_logs", "failed"), timeout_s=float(doc.get("timeout_s", DEFAULT_TIMEOUT_S)),
                         retries=int(doc.get("retries", DEFAULT_RETRIES)), fmu_sha256=fmu_sha)
-    base = {"system": system.sha256, "fmus": fmu_sha, "metrics": metric_specs,
+    # a metric's label names it in reports only: changing it leaves the cases as they were
+    computed = [{k: v for k, v in m.items() if k != "label"} for m in metric_specs]
+    base = {"system": system.sha256, "fmus": fmu_sha, "metrics": computed,
             "experiment": [system.start, system.stop, system.step, system.algorithm]}
     for index, values in enumerate(case_values):
         params = {}
