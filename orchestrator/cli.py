@@ -125,6 +125,11 @@ def cmd_run(args) -> int:
         summary += "".join(f"\n  last warning of {c}: {last[c][:300]}" for c in warned)
     if result.completed:
         print(summary)
+        if not args.quiet:
+            from .next_steps import line
+            hint = line(system, Path(out))
+            if hint:
+                print(hint, file=sys.stderr)
         return 0
     print(f"failed: {result.reason}", file=sys.stderr)
     print(summary, file=sys.stderr)

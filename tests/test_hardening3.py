@@ -357,3 +357,26 @@ def test_a_label_names_a_metric_in_reports_only_and_leaves_the_cases_as_they_wer
     (tmp_path / "b.json").write_text(json.dumps(doc))
     a, b = campaigns.load(tmp_path / "a.json"), campaigns.load(tmp_path / "b.json")
     assert [k.key for k in a.cases] == [k.key for k in b.cases]
+
+
+def test_after_a_run_one_line_says_what_to_do_next_and_each_command_in_it_works(tmp_path):
+    import shlex
+    log = tmp_path / "s1.mcap"
+    run = _cli("run", ROOT / "ssp" / "scenario1.json", "--stop-time", "10", "-o", log)
+    assert run.returncode == 0, run.stderr
+    hints = [line for line in run.stderr.splitlines() if line.startswith("next: ")]
+    assert len(hints) == 1, run.stderr
+    steps = hints[0][len("next: "):].split("; ")
+    assert steps[-1].startswith("open it in Foxglove")
+    commands = [shlex.split(s) for s in steps[:-1]]
+    assert [c[:4] for c in commands] == [["python", "-m", "orchestrator", "info"],
+                                         ["python", "-m", "orchestrator", "convert"],
+                                         ["python", "-m", "auv_study", "plot"], ["python", "-m", "auv_study", "metrics"]]
+    for c in commands:
+        done = subprocess.run([sys.executable, *c[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, (c, done.stderr)
+    assert (tmp_path / "s1.csv").is_file() and any((tmp_path / "s1_figures").glob("*.png"))
+    # a run with -q says nothing more; a system that is not the heading loop gets the master's tools only
+    assert "next:" not in _cli("run", ROOT / "ssp" / "scenario1.json", "--stop-time", "1", "-o", log, "-q").stderr
+    alone = _cli("run", fmu_path("Plant"), "--stop-time", "1", "-o", tmp_path / "p.mcap")
+    assert "next: " in alone.stderr and "auv_study" not in alone.stderr, alone.stderr
