@@ -120,7 +120,8 @@ def cmd_examples(args) -> int:
 
 def cmd_bound(args) -> int:
     import math
-    from .bound import minimum_settling_time
+    from .bound import minimum_settling_time, require_optimiser
+    require_optimiser()
 
     if not (args.speed >= 0 and math.isfinite(args.speed)) or not (0 < abs(args.step_deg) <= 360) \
             or not (0 < args.band_deg < abs(args.step_deg)):
@@ -150,6 +151,10 @@ def cmd_bound(args) -> int:
 
 
 def cmd_robustness(args) -> int:
+    from orchestrator.extras import campaigns
+    from .bound import require_optimiser
+    campaigns("auv_study robustness (its campaigns)")
+    require_optimiser()
     from .robustness import CONTROLLERS, main_run
 
     unknown = sorted(set(args.controllers or ()) - set(CONTROLLERS))
@@ -231,8 +236,13 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from orchestrator.extras import MissingExtra
     args = parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except MissingExtra as err:  # a command of an extra the install lacks: one line naming it
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
 
 
 if __name__ == "__main__":

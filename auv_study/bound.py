@@ -39,11 +39,18 @@ class Bound:
     psi: list = field(default_factory=list)
 
 
+def require_optimiser() -> None:
+    """CasADi (with IPOPT) comes with the [study] extra: named when it is missing."""
+    from orchestrator.extras import require
+    require("the physical limit of a heading step (CasADi's optimal control)", "study", "casadi")
+
+
 def minimum_settling_time(step_rad: float, speed: float, band_rad: float = math.radians(1.0),
                           vehicle: VehicleModel | None = None, plant: PlantParameters | None = None,
                           disturbance: bool = False, disturbance_time0: float = 0.0,
                           intervals: int = 120, hold_intervals: int = 120, hold_s: float | None = None) -> Bound:
     """The bound for a heading step of ``step_rad`` at constant ``speed`` (m/s)."""
+    require_optimiser()
     import casadi as ca
 
     v = vehicle or VehicleModel()

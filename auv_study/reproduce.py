@@ -176,9 +176,25 @@ def reproduce(out: Path, progress: bool = True, doc: Path | None = None) -> Path
               f"SMC-CA: {s3_fmt(m['scenario3'])}; SMC-CA + reference model: {s3_fmt(rm)}; "
               f"SMC-CA + planned reference: {s3_fmt(m['scenario3_planned'])}; the recommended controller "
               f"(observer + governed planned reference): {s3_fmt(m['scenario3_best'])}.", ""]
+    from orchestrator.extras import MissingExtra
     from .bound import minimum_settling_time
-    bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True, disturbance_time0=WINDOWS["scenario3"][0])
-    lines += ["## The physical limit of scenario 3's turn", "",
+    try:
+        bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True,
+                                      disturbance_time0=WINDOWS["scenario3"][0])
+        lines += _bound_section(bound, m)
+    except MissingExtra as err:  # the comparison stands without it; the page says what is missing
+        print(f"reproduce: the physical limit is left out: {err}", file=sys.stderr)
+        lines += ["## The physical limit of scenario 3's turn", "", f"Not computed here: {err}.", ""]
+    lines += ["## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures] + [""]
+    (out / "summary.md").write_text("\n".join(lines))
+    if doc is not None:
+        doc.write_text(fill(doc.read_text(), "\n".join(lines), str(doc)))
+    (out / "metrics.json").write_text(json.dumps({n: x.as_dict() for n, x in m.items()}, indent=1, default=str))
+    return out / "summary.md"
+
+
+def _bound_section(bound, m) -> list[str]:
+    lines = ["## The physical limit of scenario 3's turn", "",
               f"The shortest time after which the vehicle can stay within 1° of the new heading, with both "
               f"actuators' amplitude, rate and lag, B(U) and d33(U, r) at 0.4 m/s and the disturbance as in the run "
               f"(`python -m auv_study bound --step-deg 90 --speed 0.4 --disturbance --disturbance-t0 30`): "
@@ -188,13 +204,7 @@ def reproduce(out: Path, progress: bool = True, doc: Path | None = None) -> Path
         x = m[n]
         lines.append(f"| {x.controller} | {fmt(x.settling_1deg_s, '{:.2f}')} | "
                      f"{fmt(x.settling_1deg_s / bound.time_s, '{:.2f}')} |")
-    lines += [""]
-    lines += ["## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures] + [""]
-    (out / "summary.md").write_text("\n".join(lines))
-    if doc is not None:
-        doc.write_text(fill(doc.read_text(), "\n".join(lines), str(doc)))
-    (out / "metrics.json").write_text(json.dumps({n: x.as_dict() for n, x in m.items()}, indent=1, default=str))
-    return out / "summary.md"
+    return lines + [""]
 
 
 def window_length(scenario: str) -> float:

@@ -14,6 +14,7 @@ from pathlib import Path
 from .api import check, load, simulate
 from .errors import InvalidSystem, Problems
 from .master.result import EXIT_FAILED, EXIT_INVALID
+from . import extras
 from .campaigns.design import DEFAULT_MAX_CASES
 from .systems import parse_assignment
 
@@ -267,6 +268,7 @@ def cmd_export_container(args) -> int:
 
 
 def cmd_campaign_validate(args) -> int:
+    extras.campaigns(f"campaign {args.campaign_command}")
     from . import campaigns
     try:
         c = campaigns.load(args.file, max_cases=args.max_cases)
@@ -280,6 +282,7 @@ def cmd_campaign_validate(args) -> int:
 
 
 def cmd_campaign_run(args) -> int:
+    extras.campaigns(f"campaign {args.campaign_command}")
     from . import campaigns
     try:
         c = campaigns.load(args.file, max_cases=args.max_cases)
@@ -301,6 +304,7 @@ def cmd_campaign_run(args) -> int:
 
 
 def _on_campaign_dir(args, describe) -> int:
+    extras.campaigns(f"campaign {args.campaign_command}")
     """``describe(DIR)``'s text printed; a folder that holds no campaign is exit 2."""
     from .campaigns import CampaignError
     try:
@@ -322,6 +326,7 @@ def cmd_campaign_report(args) -> int:
 
 
 def cmd_campaign_rerun(args) -> int:
+    extras.campaigns(f"campaign {args.campaign_command}")
     from . import campaigns
     from .campaigns.metrics import compute, signals
     from .campaigns.report import load_dir
@@ -472,8 +477,12 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    from .extras import MissingExtra
     try:
         return args.func(args)
+    except MissingExtra as err:  # a command of an extra the install lacks: one line naming it
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
     except BrokenPipeError:  # `... | head`: the reader left; so do we, quietly
         import os
         devnull = os.open(os.devnull, os.O_WRONLY)

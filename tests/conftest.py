@@ -45,23 +45,42 @@ def fmu():
 
 
 @pytest.fixture(scope="session")
-def wheel_venv(tmp_path_factory):
-    """A fresh venv with this project installed from its wheel and nothing else of the checkout:
-    the wheel built from the checkout's files as pip builds it (an isolated build environment),
-    installed with its dependencies from the package index or pip's cache (about a minute)."""
+def built_wheel(tmp_path_factory):
+    """The wheel built from the checkout's files as pip builds it (an isolated build environment)."""
     import os
     import sys
+    base = tmp_path_factory.mktemp("wheel")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    run_checked([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", base, ROOT], base, env)
+    return next(base.glob("auv_heading_cosim-*.whl"))
+
+
+def _venv_with(tmp_path_factory, requirement: str, name: str) -> dict:
+    """A fresh venv with ``requirement`` installed from the package index or pip's cache."""
+    import os
     import venv
     from pathlib import Path
-    base = tmp_path_factory.mktemp("wheel-venv")
+    base = tmp_path_factory.mktemp(name)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    run_checked([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", base / "wheels", ROOT], base, env)
-    wheel = next((base / "wheels").glob("auv_heading_cosim-*.whl"))
     folder = base / "venv"
     venv.EnvBuilder(with_pip=True).create(folder)
     python = folder / "bin" / "python"
-    run_checked([python, "-m", "pip", "install", "-q", wheel], base, env, timeout=1800)
+    run_checked([python, "-m", "pip", "install", "-q", "--disable-pip-version-check", requirement], base, env,
+                timeout=1800)
     site = Path(run_checked([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                             base, env).stdout.strip())
     env = {**env, "PATH": f"{folder / 'bin'}:{env.get('PATH', '')}"}
     return {"python": python, "site": site, "env": env, "folder": folder}
+
+
+@pytest.fixture(scope="session")
+def wheel_venv(tmp_path_factory, built_wheel):
+    """A fresh venv with this project installed from its wheel with the study's and the
+    campaigns' extras, and nothing else of the checkout (about a minute)."""
+    return _venv_with(tmp_path_factory, f"{built_wheel}[study]", "wheel-venv")
+
+
+@pytest.fixture(scope="session")
+def wheel_core_venv(tmp_path_factory, built_wheel):
+    """The wheel with no extra: what running FMUs and single scenarios needs."""
+    return _venv_with(tmp_path_factory, str(built_wheel), "wheel-core-venv")

@@ -147,3 +147,44 @@ def test_an_installed_copy_whose_cache_cannot_be_written_says_so_in_one_line(whe
     said = _run([py, "-m", "build_fmus", "--help"], work, env).stdout
     assert "usage: python -m build_fmus" in said and "the user's cache" in said
     assert "build_fmus.py" not in said and "checkout" not in said
+
+
+def _size(folder: Path) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file() and not p.is_symlink())
+
+
+def test_a_core_install_runs_scenarios_and_names_the_extra_a_command_needs(wheel_core_venv, tmp_path):
+    """The wheel without extras: no optimiser, campaign engine or Parquet, and scenarios still run;
+    a command that needs an extra ends in one line naming it (exit 2), with nothing half written."""
+    import subprocess
+    py, site = wheel_core_venv["python"], wheel_core_venv["site"]
+    env = {**wheel_core_venv["env"], "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    for heavy in ("casadi", "pyarrow", "dask", "distributed", "SALib"):
+        assert not (site / heavy).exists(), heavy
+    print(f"core install: site-packages {_size(site) / 1e6:.0f} MB")
+    work = tmp_path / "work"
+    work.mkdir()
+    _run([py, "-m", "auv_study", "examples", "-o", "ex"], work, env)
+    run = _run([py, "-m", "orchestrator", "run", "ex/scenario3.json", "-o", "s3.csv", "-q"], work, env)
+    assert (work / "s3.csv").stat().st_size > 100_000, run.stderr
+    _run([py, "-m", "orchestrator", "run", "ex/scenario3.json", "--stop-time", "5", "-q"], work, env)
+    _run([py, "-m", "auv_study", "metrics", "runs/scenario3.mcap"], work, env)
+
+    def refused(*command, extra):
+        done = subprocess.run([str(py), *map(str, command)], cwd=work, env=env, capture_output=True, text=True,
+                              timeout=600)
+        assert done.returncode == 2 and "Traceback" not in done.stderr, (command, done.stderr)
+        assert f'pip install "auv-heading-cosim[{extra}]"' in done.stderr, (command, done.stderr)
+        assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+    refused("-m", "orchestrator", "run", "ex/scenario3.json", "-o", "s3.parquet", extra="parquet")
+    assert not (work / "s3.parquet").exists()
+    refused("-m", "orchestrator", "convert", "runs/scenario3.mcap", "-o", "s3.parquet", extra="parquet")
+    refused("-m", "orchestrator", "campaign", "validate", "ex/campaigns/speed-step.json", extra="campaigns")
+    refused("-m", "orchestrator", "campaign", "run", "ex/campaigns/speed-step.json", "-o", "c", extra="campaigns")
+    assert not (work / "c").exists()
+    refused("-m", "auv_study", "bound", "--step-deg", "10", extra="study")
+    refused("-m", "auv_study", "robustness", "-o", "r", extra="campaigns")
+    api = subprocess.run([str(py), "-c", "from orchestrator import campaigns; campaigns.load('ex/campaigns/speed-step.json')"],
+                         cwd=work, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert api.returncode == 1 and "MissingExtra" in api.stderr and "[campaigns]" in api.stderr, api.stderr

@@ -13,15 +13,43 @@ on Dask (docs/campaigns.md).
 - ``runner``       the Dask client and the worker task, Parquet rows, resume, faults
 - ``report``       ``status`` and ``report.md``
 """
-from .report import report, status
-from .runner import CampaignError, read_rows, run
+# Dask, pyarrow and SALib are the [campaigns] extra: the modules import without them (the core
+# uses design's limits and the metrics), and each entry point below names the extra if missing.
+from ..extras import campaigns as _require
+from .report import report as _report, status as _status
+from .runner import CampaignError, read_rows as _read_rows, run as _run
 
 _SPEC = ("load", "Campaign", "Case")  # imported when first asked for: a worker, which runs cases
 # (runner.run_case) and reads no campaign file, is spared the schema checker's import (jsonschema)
 
 
+def run(campaign, out_dir, **options) -> dict:
+    _require("campaigns.run")
+    return _run(campaign, out_dir, **options)
+
+
+def read_rows(out_dir):
+    _require("campaigns.read_rows")
+    return _read_rows(out_dir)
+
+
+def report(out_dir):
+    _require("campaign report")
+    return _report(out_dir)
+
+
+def status(out_dir) -> str:
+    _require("campaign status")
+    return _status(out_dir)
+
+
+run.__doc__, read_rows.__doc__, report.__doc__, status.__doc__ = (_run.__doc__, _read_rows.__doc__,
+                                                                  _report.__doc__, _status.__doc__)
+
+
 def __getattr__(name: str):
     if name in _SPEC:
+        _require("orchestrator.campaigns")
         from . import spec
         return getattr(spec, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

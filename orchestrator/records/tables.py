@@ -40,6 +40,12 @@ def output_format(path: Path) -> str:
     if suffix not in FORMATS:
         raise OutputRefused(f"{path}: unknown output format {suffix or '(no extension)'!r}; valid extensions "
                             f"are {', '.join(FORMATS)} (MCAP keeps the run's metadata and log messages)")
+    if suffix == ".parquet":
+        from ..extras import MissingExtra, parquet
+        try:
+            parquet(f"{path}: a Parquet table")  # said before the run, not after it
+        except MissingExtra as err:
+            raise OutputRefused(f"{err}; or write .csv or .mcap") from None
     return suffix
 
 
