@@ -71,6 +71,9 @@ class Var:
     description: str = ""
     min: float | None = None
     max: float | None = None
+    # a parameter a host may set between steps (FMI variability "tunable"); the FMU class's
+    # retune() takes the new value at the next step
+    tunable: bool = False
 
     @property
     def kind(self) -> type:
@@ -167,7 +170,7 @@ def _fmi_variable(spec: Var):
     causality = _CAUSALITY[spec.causality]
     kw: dict[str, Any] = {"causality": causality, "description": spec.description or None}
     if spec.causality == PARAMETER:
-        kw["variability"] = Fmi2Variability.fixed
+        kw["variability"] = Fmi2Variability.tunable if spec.tunable else Fmi2Variability.fixed
     elif spec.causality == CALCULATED:
         kw["variability"] = Fmi2Variability.fixed
         kw["initial"] = Fmi2Initial.calculated
@@ -182,6 +185,12 @@ def _fmi_variable(spec: Var):
             raise ValueError(f"variable {spec.name}: unit {spec.unit!r} is not in UNITS")
         return _UnitReal(spec, **kw)
     return {bool: Boolean, int: Integer, str: String}[spec.kind](spec.name, **kw)
+
+
+def _range_text(spec: Var) -> str:
+    low = "" if spec.min is None else f" >= {spec.min:g}" if spec.min != POSITIVE else " > 0"
+    high = "" if spec.max is None else f" <= {spec.max:g}"
+    return f",{low}{' and' if low and high else ''}{high}" if low or high else ""
 
 
 def values_of(names: tuple[str, ...]):
@@ -222,6 +231,8 @@ class _VariableTable:
     inputs: tuple         # the Real inputs, checked before a step
     input_values: Any     # their values out of an instance's __dict__ (values_of)
     real_parameters: tuple
+    tunables: tuple       # the tunable parameters, compared before each step
+    tunable_values: Any
     # what a step changes, checked after it and, for the native layer, returned to it: the Real
     # outputs and locals (pythonfmu's binary), or every output and local in the layer's order
     # (layout_results) once it asked for fmi_value_layout; each with its values_of
@@ -280,6 +291,9 @@ def _variable_table(cls) -> _VariableTable:
         table[vr] = var
     specs = cls.VARIABLES
     inputs = tuple(s.name for s in specs if s.causality == INPUT and s.kind is float)
+    tunables = tuple(s.name for s in specs if s.causality == PARAMETER and s.tunable)
+    if tunables and cls.retune is AuvSlave.retune:
+        raise TypeError(f"{cls.__name__}: tunable parameters {', '.join(tunables)} need a retune() method")
     real_results = tuple(s.name for s in specs if s.causality in (OUTPUT, LOCAL) and s.kind is float)
     layout = _value_layout(table)
     layout_results = tuple(layout[0][vr] for vr in layout[2])
@@ -290,6 +304,7 @@ def _variable_table(cls) -> _VariableTable:
         starts={STATUS_VARIABLE: FMI2_OK, **{spec.name: spec.start for spec in specs}},
         inputs=inputs, input_values=values_of(inputs),
         real_parameters=tuple(s.name for s in specs if s.causality == PARAMETER and s.kind is float),
+        tunables=tunables, tunable_values=values_of(tunables),
         real_results=real_results, real_result_values=values_of(real_results),
         layout=layout, layout_results=layout_results, layout_result_values=values_of(layout_results))
 
@@ -317,6 +332,8 @@ class AuvSlave(Fmi2Slave):
         self._attributes = table.attributes
         self._inputs, self._input_values, self._real_parameters = table.inputs, table.input_values, table.real_parameters
         self._step_results, self._result_values = table.real_results, table.real_result_values
+        self._tunables, self._tunable_values = table.tunables, table.tunable_values
+        self._tuned = None  # the tunables' values the model runs with
         self._shimmed_store = False
         # Strings always reach Python (the native store holds numbers only): which ones the host
         # set, so that a model can tell "given equal to the default" from "not given".
@@ -333,6 +350,11 @@ class AuvSlave(Fmi2Slave):
 
     def step(self, t: float, h: float) -> None:
         """Advance the model from t to t + h with the current inputs and publish its outputs."""
+        raise NotImplementedError
+
+    def retune(self, changed: dict[str, float]) -> None:
+        """Give the model the tunable parameters in ``changed`` (FMU name -> new value, checked
+        finite and in range); raise ParameterError if the model refuses one."""
         raise NotImplementedError
 
     def publish(self, values: dict[str, float]) -> None:
@@ -358,6 +380,28 @@ class AuvSlave(Fmi2Slave):
             self.model = None
             return self.refuse(str(err))
         self._last_good = [getattr(self, n) for n in self._step_results]  # what a diverged step restores
+        self._tuned = self._tunable_values(self.__dict__)
+
+    def _take_tunables(self, current_time: float) -> bool:
+        """A host set a tunable parameter since the last step: check it and retune the model."""
+        now = self._tunable_values(self.__dict__)
+        specs = {v.name: v for v in type(self).VARIABLES}
+        changed = {}
+        for name, old, new in zip(self._tunables, self._tuned, now):
+            if new == old:
+                continue
+            spec = specs[name]
+            if not (isinstance(new, (int, float)) and isfinite(new)) or (spec.min is not None and new < spec.min) \
+                    or (spec.max is not None and new > spec.max):
+                return self.refuse(f"tunable parameter '{name}' = {new!r} set before t = {current_time:g} s is "
+                                   f"invalid: valid is a finite number{_range_text(spec)}; the step was not taken")
+            changed[name] = float(new)
+        try:
+            self.retune(changed)
+        except ParameterError as err:
+            return self.refuse(f"{err} (set before t = {current_time:g} s); the step was not taken")
+        self._tuned = now
+        return True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self.model is None:
@@ -371,6 +415,8 @@ class AuvSlave(Fmi2Slave):
                                        f"valid is a finite number; the step was not taken")
         if not (step_size > 0.0 and isfinite(step_size)):
             return self.refuse(f"step size {step_size!r} is invalid: valid is a finite number > 0")
+        if self._tunables and self._tunable_values(d) != self._tuned and not self._take_tunables(current_time):
+            return False
         self.step(current_time, step_size)
         names = self._step_results
         results = self._result_values(d)
@@ -387,8 +433,11 @@ class AuvSlave(Fmi2Slave):
         """do_step without its tests: the step, and the values the layer's store takes."""
         if self.model is None:
             return self.do_step(current_time, step_size)
+        d = self.__dict__
+        if self._tunables and self._tunable_values(d) != self._tuned and not self._take_tunables(current_time):
+            return False
         self.step(current_time, step_size)
-        return self._result_values(self.__dict__)
+        return self._result_values(d)
 
     def diverged(self, current_time: float, index: int, last_good) -> bool:
         """Refuse the step that made the value ``index`` of the step's values not finite; the host

@@ -126,11 +126,14 @@ class SMC(AuvSlave):
     description = ("Sliding-mode heading controller (corrected law): "
                    "tau_c = m33_hat (psi_d_ddot - lambda e_dot) + d33_hat r - K switch(s / phi)")
     VARIABLES = (
-        param("lambda", _SMC.lam, "1/s", "Sliding surface slope: s = e_dot + lambda e", **GT0),
-        param("K", _SMC.K, "N.m", "Switching gain when gain_schedule = 'constant' (> 0 then)"),
-        param("K_factor", _SMC.K_factor, "1", "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max' (> 0 then)"),
+        param("lambda", _SMC.lam, "1/s", "Sliding surface slope: s = e_dot + lambda e (tunable)", tunable=True,
+              **GT0),
+        param("K", _SMC.K, "N.m", "Switching gain when gain_schedule = 'constant' (> 0 then; tunable)",
+              tunable=True),
+        param("K_factor", _SMC.K_factor, "1",
+              "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max' (> 0 then; tunable)", tunable=True),
         param("gain_schedule", _SMC.gain_schedule, None, "'constant' (K) or 'tau_max' (K_factor * tau_max_hat(U))"),
-        param("phi", _SMC.phi, "rad/s", "Boundary layer width", **GT0),
+        param("phi", _SMC.phi, "rad/s", "Boundary layer width (tunable)", tunable=True, **GT0),
         param("switching", _SMC.switching, None, "Switching function: 'sign', 'sat' or 'tanh'"),
         param("observer_bandwidth", _SMC.observer_bandwidth, "rad/s",
               "Disturbance observer on the nominal model, d_hat_dot = L (d - d_hat), its estimate fed "
@@ -153,6 +156,10 @@ class SMC(AuvSlave):
             lam=getattr(self, "lambda"), K=self.K, K_factor=self.K_factor, gain_schedule=self.gain_schedule,
             phi=self.phi, switching=self.switching, observer_bandwidth=self.observer_bandwidth, T_act_hat=self.T_act_hat, model=nominal_model(self, SMC_MODEL)))
 
+    def retune(self, changed: dict[str, float]) -> None:
+        fields = {"lambda": "lam"}  # the FMU's name -> SMCParameters'
+        self.model.retune(**{fields.get(name, name): value for name, value in changed.items()})
+
     def step(self, t: float, h: float) -> None:
         o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, self.psi_d_ddot, h)
         self.tau_c, self.s, self.e, self.tau_eq, self.tau_sw = o.tau_c, o.s, o.e, o.tau_eq, o.tau_sw
@@ -166,9 +173,10 @@ class PID(AuvSlave):
     description = ("PID heading controller (paper's baseline): tau_c = -(Kp e + Ki int e + Kd e_dot), "
                    "conditional-integration anti-windup against tau_max_hat(U)")
     VARIABLES = (
-        param("Kp", _PID.Kp, "N.m/rad", "Proportional gain", **GE0),
-        param("Ki", _PID.Ki, "N.m/(rad.s)", "Integral gain", **GE0),
-        param("Kd", _PID.Kd, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot)", **GE0),
+        param("Kp", _PID.Kp, "N.m/rad", "Proportional gain (tunable)", tunable=True, **GE0),
+        param("Ki", _PID.Ki, "N.m/(rad.s)", "Integral gain (tunable)", tunable=True, **GE0),
+        param("Kd", _PID.Kd, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot; tunable)", tunable=True,
+              **GE0),
         *nominal_model_variables(PID_MODEL),
         *CONTROLLER_INPUTS,
         out("tau_c", 0.0, "N.m", "Commanded yaw moment"),
@@ -182,6 +190,9 @@ class PID(AuvSlave):
 
     def make_model(self) -> PIDController:
         return PIDController(PIDParameters(Kp=self.Kp, Ki=self.Ki, Kd=self.Kd, model=nominal_model(self, PID_MODEL)))
+
+    def retune(self, changed: dict[str, float]) -> None:
+        self.model.retune(**changed)
 
     def step(self, t: float, h: float) -> None:
         o = self.model.compute(self.psi, self.r, self.U, self.psi_d, self.psi_d_dot, h)

@@ -8,7 +8,7 @@ also clamped so that its term alone never exceeds tau_max_hat(U).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from .physics import VehicleModel, clip, require_range, ssa
 
@@ -43,6 +43,13 @@ class PIDController:
         self.p = params or PIDParameters()
         self.p.validate()
         self.integral = 0.0  # rad.s
+
+    def retune(self, **changes) -> None:
+        """New values of some parameters (the tunable ones of its FMU) from the next step on; the
+        state is kept. ParameterError, and nothing changed, if they are invalid."""
+        params = replace(self.p, **changes)
+        params.validate()
+        self.p = params
 
     def compute(self, psi: float, r: float, U: float, psi_d: float, psi_d_dot: float,
                 h: float) -> PIDOutput:

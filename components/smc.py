@@ -23,7 +23,7 @@ d faster than L is left to the boundary layer.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from .physics import ParameterError, VehicleModel, require_positive, sat, ssa
 
@@ -89,6 +89,13 @@ class SlidingModeController:
     def gain(self, U: float) -> float:
         p = self.p
         return p.K if p.gain_schedule == "constant" else p.K_factor * p.model.tau_max(U)
+
+    def retune(self, **changes) -> None:
+        """New values of some parameters (the tunable ones of its FMU) from the next step on; the
+        state is kept. ParameterError, and nothing changed, if they are invalid."""
+        params = replace(self.p, **changes)
+        params.validate()
+        self.p = params
 
     def compute(self, psi: float, r: float, U: float,
                 psi_d: float, psi_d_dot: float, psi_d_ddot: float, h: float = 0.0) -> SMCOutput:
