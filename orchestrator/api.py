@@ -9,6 +9,7 @@ Everything the command line does goes through here.
 """
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -57,7 +58,8 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
              record: str | Iterable[str] | None = ALL, output: str | Path | None = None,
              observers: Iterable[Observer] = (), manipulators=(), progress: bool = False,
              build: bool = True, handle_signals: bool | None = None,
-             timeout: float | None = None, output_interval: int | None = None) -> Result:
+             timeout: float | None = None, output_interval: int | None = None,
+             realtime: float | None = None) -> Result:
     """Run ``system`` (a path or a loaded ``System``) and return its ``Result``.
 
     parameters  ``{"component.variable": value}`` start values, on top of the file's
@@ -72,6 +74,8 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     build       build missing or outdated FMUs that a registered builder knows (unchecked systems)
     handle_signals  SIGINT/SIGTERM stop the run cleanly (default: when called in the main thread)
     timeout     wall seconds: the run stops before the next step with the reason "timeout ..."
+    realtime    pace the steps against the wall clock: 1 real time, 10 ten times faster
+                (master/pacing.py); ``result.realtime`` says what was achieved
 
     Invalid input raises ``InvalidSystem`` before anything runs. A fault during the run does not
     raise: the result says ``completed=False`` with the reason and the CLI's exit code.
@@ -79,6 +83,10 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     if not isinstance(system, System):
         system = _load(system)
     _check_arguments(system, parameters, algorithm, record, observers, manipulators)
+    if realtime is not None and (isinstance(realtime, bool) or not isinstance(realtime, (int, float))
+                                 or not math.isfinite(realtime) or not realtime > 0):
+        _refuse(system, "realtime", f"{realtime!r}: valid is a real-time factor > 0 (1: real time, 10: ten "
+                                    f"times faster), or None")
     system = system.with_parameters(parameters or {}).with_experiment(stop=stop_time, step=step,
                                                                        algorithm=algorithm,
                                                                        output_interval=output_interval)
@@ -104,6 +112,13 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
         watchers.append(Progress(enabled=None))
     watchers += list(observers)
     execution = Execution(system, watchers, manipulators, warnings=system.warnings)
+    if realtime is not None:
+        from .master.pacing import Pacer
+        from .status import Status
+        # last: the step's values are out (log, live stream) before the wait
+        execution.add_observer(Pacer(realtime, say=lambda text: execution.log("orchestrator", Status.WARNING, text,
+                                                                                execution.t),
+                                     stop_requested=lambda: execution.stop_request is not None))
     timer = None
     if timeout is not None:
         timer = threading.Timer(timeout, execution.request_stop, (f"{TIMEOUT} after {timeout:g} s of wall time", EXIT_FAILED))

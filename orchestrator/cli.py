@@ -41,6 +41,14 @@ def finite_float(text: str) -> float:
     return value
 
 
+def _positive_factor(text: str) -> float:
+    """An argparse type: a finite number > 0 (a real-time factor)."""
+    value = finite_float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text}: valid is a factor > 0 (1: real time, 10: ten times faster)")
+    return value
+
+
 def _print_problems(problems: Problems) -> None:
     for line in problems.errors:
         print(f"error: {line}", file=sys.stderr)
@@ -92,6 +100,15 @@ def cmd_validate(args) -> int:
     return 0
 
 
+def _paced(realtime: dict) -> str:
+    """The summary's words on a paced run: asked, achieved, and the slowest window if it fell behind."""
+    achieved = realtime["achieved"]
+    text = f"; paced at {realtime['asked']:g}x, achieved {achieved:.3f}x" if achieved else ""
+    if not realtime["kept_up"] and realtime["slowest_window"] is not None:
+        text += f" (could not keep up: {realtime['slowest_window']:.3g}x over its slowest 2 s)"
+    return text
+
+
 def cmd_run(args) -> int:
     try:
         system = _system(args, build=not args.no_build)
@@ -107,13 +124,16 @@ def cmd_run(args) -> int:
         output_path(system, out)
         if Path(out).is_file() and not args.quiet:
             print(f"replacing the log {out}", file=sys.stderr)
-        result = simulate(system, record=None, output=out, progress=not args.quiet, handle_signals=True)
+        result = simulate(system, record=None, output=out, progress=not args.quiet, handle_signals=True,
+                          realtime=getattr(args, "realtime", None))
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
     summary = (f"{system.name}: {result.steps} steps, {result.simulated:.2f} s simulated in "
                f"{result.wall_time:.2f} s wall ({result.real_time_factor:.1f}x real time)"
                + (f", {result.messages} messages -> {out}" if Path(out).suffix.lower() == ".mcap" else f" -> {out}"))
+    if result.realtime:
+        summary += _paced(result.realtime)
     warned, last = {}, {}
     for _, component, status, text in result.log:
         if status == 1 and component != "orchestrator":
@@ -408,6 +428,8 @@ def parser() -> argparse.ArgumentParser:
                      help="log every K-th communication step and the last (default 1: every step)")
     run.add_argument("--no-build", action="store_true", help="do not build missing or outdated FMUs")
     run.add_argument("--max-steps", type=_positive_int, help="raise the step budget (default 10,000,000 steps)")
+    run.add_argument("--realtime", type=_positive_factor, nargs="?", const=1.0, metavar="FACTOR",
+                     help="pace the steps against the wall clock: 1 (the default) real time, 10 ten times faster")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no warnings")
     run.set_defaults(func=cmd_run)
 

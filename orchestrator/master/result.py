@@ -32,6 +32,9 @@ class Result:
     log: list[tuple[float, str, int, str]] = field(default_factory=list)
     parameters: dict[str, object] = field(default_factory=dict)  # "component.name" after initialization
     timings: dict[str, float] = field(default_factory=dict)  # wall s of "setup", "loop", "finish"
+    # a paced run (simulate(realtime=...)): the factor asked, the one achieved over the run, the
+    # slowest sliding window's, whether it kept up (master/pacing.py)
+    realtime: dict[str, object] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
