@@ -9,6 +9,7 @@ are not, the same for every variant):
   (a) the orchestrator with full MCAP logging        (b) the orchestrator, logging off
   (c) a minimal hand-written fmpy loop, no logging   (d) libcosim running the exported SSP
   (e) the model classes called from Python, no FMI  (f) (b) with every FMU out of process
+  (g) (a) with --live, the Foxglove server up and no client connected
 
 Then a breakdown of (a) per phase, the QP solve-time distribution, the MCAP write rate and the
 peak memory of 80 s and 400 s runs. Prints a table; it is not a test.
@@ -32,10 +33,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
-VARIANTS = ("a", "b", "c", "d", "e", "f")
+VARIANTS = ("a", "b", "c", "d", "e", "f", "g")
 LABELS = {"a": "(a) orchestrator, full MCAP log", "b": "(b) orchestrator, no log",
           "c": "(c) minimal fmpy loop", "d": "(d) libcosim, exported SSP", "e": "(e) models, no FMI",
-          "f": "(f) as (b), every FMU out of process"}
+          "f": "(f) as (b), every FMU out of process", "g": "(g) as (a), with --live, no client"}
 # (f): the same run with FMU_OUT_OF_PROCESS=1, each FMU's model in a process of its own (docs/interop.md)
 ENVIRONMENTS = {"f": {"FMU_OUT_OF_PROCESS": "1"}}
 
@@ -46,17 +47,18 @@ def load(stop: float):
     return orchestrator.check(orchestrator.load(SCENARIO3).with_experiment(stop=stop))
 
 
-def variant_orchestrator(stop: float, log: bool, out: Path) -> dict:
+def variant_orchestrator(stop: float, log: bool, out: Path, live: bool = False) -> dict:
     """The loop through the public API, plus for (a) the wait at the end until the writer has
-    finished the file."""
+    finished the file; (g) the same with the live server (port 0: any free one)."""
     import orchestrator
     writers = []
-    if log:
+    if log and not live:
         from orchestrator.records.mcap_logger import McapLogger
         writers.append(McapLogger(out))
-    result = orchestrator.simulate(load(stop), record=None, observers=writers)
+    result = orchestrator.simulate(load(stop), record=None, observers=writers, output=out if live else None,
+                                   live="127.0.0.1:0" if live else None)
     assert result.completed, result.reason
-    report = writers[0].writer_report if log else {}
+    report = writers[0].writer_report if writers else {}
     return {"loop_s": result.timings["loop"] + (result.timings["finish"] if log else 0.0),
             "finish_s": result.timings["finish"], "steps": result.steps, "messages": result.messages,
             "writer_busy_s": report.get("busy_s", 0.0), "writer_peak_rss_mb": report.get("peak_rss_mb", 0.0)}
@@ -219,6 +221,8 @@ def one(args) -> None:
     out = Path(tempfile.mkdtemp()) / "bench.mcap"
     if args.one == "a":
         r = variant_orchestrator(args.stop, True, out)
+    elif args.one == "g":
+        r = variant_orchestrator(args.stop, True, out, live=True)
     elif args.one in ("b", "f"):  # f: the environment of child() makes it out of process
         r = variant_orchestrator(args.stop, False, out)
     elif args.one == "c":
@@ -293,10 +297,12 @@ def main() -> int:
         print(f"| {LABELS[v]} | {med[v]:.3f} | {steps / med[v]:,.0f} | {med[v] / steps * 1e6:.1f} | "
               f"{min(samples[v]):.2f}-{max(samples[v]):.2f} |")
     ratios = {"a/c": med["a"] / med["c"], "b/c": med["b"] / med["c"], "d/a": med["d"] / med["a"],
-              "a/e": med["a"] / med["e"], "c/e": med["c"] / med["e"], "f/b": med["f"] / med["b"]}
+              "a/e": med["a"] / med["e"], "c/e": med["c"] / med["e"], "f/b": med["f"] / med["b"],
+              "g/a": med["g"] / med["a"]}
     # d/a and a/e: issue 21's targets (the master and its log near the models' own cost)
+    # g/a: issue 32's (--live with no client costs at most 10 % over the same run without it)
     targets = {"a/c": ("<=", 1.5), "b/c": ("<=", 1.15), "d/a": (">=", 3.0), "a/e": ("<=", 2.0), "c/e": None,
-               "f/b": None}
+               "f/b": None, "g/a": ("<=", 1.10)}
     print()
     print("| ratio | value | target | met |")
     print("| --- | ---: | --- | --- |")

@@ -31,7 +31,7 @@ _EXPORTS = {
     "System": "systems.model", "InvalidSystem": "errors", "RunFailed": "errors",
     "Result": "master.result", "Execution": "master.execution", "Observer": "master.observers",
     "Observable": "master.observers", "Recorder": "master.observers", "Manipulator": "master.manipulators",
-    "Endpoint": "systems.model",
+    "Endpoint": "systems.model", "SteeringReplay": "master.steering", "Pacer": "master.pacing",
 }
 __all__ = list(_EXPORTS)
 

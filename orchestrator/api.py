@@ -59,7 +59,7 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
              observers: Iterable[Observer] = (), manipulators=(), progress: bool = False,
              build: bool = True, handle_signals: bool | None = None,
              timeout: float | None = None, output_interval: int | None = None,
-             realtime: float | None = None) -> Result:
+             realtime: float | None = None, live: str | int | None = None) -> Result:
     """Run ``system`` (a path or a loaded ``System``) and return its ``Result``.
 
     parameters  ``{"component.variable": value}`` start values, on top of the file's
@@ -76,6 +76,9 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     timeout     wall seconds: the run stops before the next step with the reason "timeout ..."
     realtime    pace the steps against the wall clock: 1 real time, 10 ten times faster
                 (master/pacing.py); ``result.realtime`` says what was achieved
+    live        "[HOST:]PORT": a Foxglove WebSocket server streams every logged signal as it is
+                computed (localhost unless a host is given; port 0: any free one) and takes
+                parameter sets and playback control from its clients (records/live.py)
 
     Invalid input raises ``InvalidSystem`` before anything runs. A fault during the run does not
     raise: the result says ``completed=False`` with the reason and the CLI's exit code.
@@ -87,6 +90,7 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
                                  or not math.isfinite(realtime) or not realtime > 0):
         _refuse(system, "realtime", f"{realtime!r}: valid is a real-time factor > 0 (1: real time, 10: ten "
                                     f"times faster), or None")
+    address = _live_address(system, live) if live is not None else None
     system = system.with_parameters(parameters or {}).with_experiment(stop=stop_time, step=step,
                                                                        algorithm=algorithm,
                                                                        output_interval=output_interval)
@@ -94,6 +98,13 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
     manipulators = list(manipulators)
     _check_against_fmus(system, record, manipulators)
     watchers: list[Observer] = []
+    live_config = None
+    if address is not None:
+        from .master.steering import steerable
+        targets = steerable(system)
+        live_config = {"host": address[0], "port": address[1], "steerable": list(targets.values()),
+                       "factor": realtime}
+    stream = None  # the logger that also feeds the live server
     if output is not None:
         from .records.mcap_logger import McapLogger
         from .records.output import OutputRefused
@@ -101,24 +112,42 @@ def simulate(system: System | str | Path, *, parameters: Mapping[str, Any] | Non
         path = output_path(system, output)
         try:
             if output_format(path) == ".mcap":
-                watchers.append(McapLogger(path, system.flush_interval, system.signals, system.output_interval))
+                stream = McapLogger(path, system.flush_interval, system.signals, system.output_interval,
+                                    live=live_config)
+                watchers.append(stream)
             else:
                 watchers.append(TableWriter(path, system.signals, system.output_interval))
         except OutputRefused as err:  # another run holds the log
             _refuse_output(system, err)
+    if live_config is not None and stream is None:  # a table or no output: the stream alone
+        from .records.mcap_logger import McapLogger
+        stream = McapLogger(None, system.flush_interval, system.signals, system.output_interval, live=live_config)
+        watchers.append(stream)
     if record:
         watchers.append(Recorder(None if record == ALL else list(record), system.output_interval))
     if progress:
         watchers.append(Progress(enabled=None))
-    watchers += list(observers)
+    observers = list(observers)
+    if live_config is not None:
+        observers += _live_views(system)
+    watchers += observers
+    if stream is not None:
+        for obs in observers:
+            obs.publishes_to(stream)
     execution = Execution(system, watchers, manipulators, warnings=system.warnings)
-    if realtime is not None:
+    if realtime is not None or live_config is not None:
         from .master.pacing import Pacer
         from .status import Status
-        # last: the step's values are out (log, live stream) before the wait
-        execution.add_observer(Pacer(realtime, say=lambda text: execution.log("orchestrator", Status.WARNING, text,
-                                                                                execution.t),
-                                     stop_requested=lambda: execution.stop_request is not None))
+        # last: the step's values are out (log, live stream) before the wait; a live run without a
+        # factor goes as fast as it can, and the app may pause it or give it one
+        pacer = Pacer(realtime if realtime is not None else math.inf,
+                      say=lambda text: execution.log("orchestrator", Status.WARNING, text, execution.t),
+                      stop_requested=lambda: execution.stop_request is not None)
+        execution.add_observer(pacer)
+        if live_config is not None:
+            from .master.steering import LiveSteering
+            execution.add_manipulator(LiveSteering(stream, {n: t["causality"] for n, t in targets.items()}, pacer,
+                                                   say=lambda text: print(text, file=sys.stderr, flush=True)))
     timer = None
     if timeout is not None:
         timer = threading.Timer(timeout, execution.request_stop, (f"{TIMEOUT} after {timeout:g} s of wall time", EXIT_FAILED))
@@ -140,6 +169,50 @@ def _refuse(system: System, where: str, message: str) -> None:
     problems = Problems(system.path)
     problems.error(where, message)
     problems.raise_if_any()
+
+
+def _live_views(system) -> list[Observer]:
+    """The observers other packages add to a live run (entry-point group ``orchestrator.live_views``:
+    a callable (system) -> observers, none where they do not apply; auv_study/live_view.py)."""
+    from importlib.metadata import entry_points
+    out = []
+    for ep in entry_points(group="orchestrator.live_views"):
+        try:
+            out += list(ep.load()(system))
+        except Exception as err:  # a broken plug-in costs its view, said, never the run
+            print(f"warning: live view {ep.name}: {type(err).__name__}: {err}", file=sys.stderr)
+    return out
+
+
+def _live_address(system, live) -> tuple[str, int]:
+    """``live`` as (host, port), checked: the extra installed, a port in 0..65535 (0: any free
+    one), a host and port that can be bound now; else InvalidSystem naming "live"."""
+    from .extras import MissingExtra, require
+    try:
+        require("a live server (--live)", "live", "foxglove")
+    except MissingExtra as err:
+        _refuse(system, "live", str(err))
+    text = str(live)
+    host, _, port_text = text.rpartition(":") if ":" in text else ("127.0.0.1", "", text)
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        port = int(port_text)
+    except ValueError:
+        port = -1
+    if isinstance(live, bool) or not 0 <= port <= 65535:
+        _refuse(system, "live", f"{live!r}: valid is [HOST:]PORT with a port in 0..65535 (0: any free one), "
+                                f"e.g. 8765 or 0.0.0.0:8765")
+    import socket
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+        with socket.socket(infos[0][0], socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind(infos[0][4])
+    except OSError as err:
+        why = "the port is in use" if getattr(err, "errno", None) == 98 else (err.strerror or str(err))
+        _refuse(system, "live", f"{host}:{port}: cannot listen there ({why}); give another [HOST:]PORT, "
+                                f"e.g. 0 for any free port")
+    return host, port
 
 
 def _check_arguments(system, parameters, algorithm, record, observers, manipulators) -> None:

@@ -125,7 +125,7 @@ def cmd_run(args) -> int:
         if Path(out).is_file() and not args.quiet:
             print(f"replacing the log {out}", file=sys.stderr)
         result = simulate(system, record=None, output=out, progress=not args.quiet, handle_signals=True,
-                          realtime=getattr(args, "realtime", None))
+                          realtime=getattr(args, "realtime", None), live=getattr(args, "live", None))
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
@@ -430,6 +430,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--max-steps", type=_positive_int, help="raise the step budget (default 10,000,000 steps)")
     run.add_argument("--realtime", type=_positive_factor, nargs="?", const=1.0, metavar="FACTOR",
                      help="pace the steps against the wall clock: 1 (the default) real time, 10 ten times faster")
+    run.add_argument("--live", nargs="?", const="8765", metavar="[HOST:]PORT",
+                     help="stream the run to a Foxglove WebSocket server (default port 8765, localhost unless a "
+                          "host is given; 0: any free port) and take parameter sets and pause/play from the app")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no warnings")
     run.set_defaults(func=cmd_run)
 

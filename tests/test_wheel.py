@@ -159,7 +159,7 @@ def test_a_core_install_runs_scenarios_and_names_the_extra_a_command_needs(wheel
     import subprocess
     py, site = wheel_core_venv["python"], wheel_core_venv["site"]
     env = {**wheel_core_venv["env"], "XDG_CACHE_HOME": str(tmp_path / "cache")}
-    for heavy in ("casadi", "pyarrow", "dask", "distributed", "SALib"):
+    for heavy in ("casadi", "pyarrow", "dask", "distributed", "SALib", "foxglove"):
         assert not (site / heavy).exists(), heavy
     print(f"core install: site-packages {_size(site) / 1e6:.0f} MB")
     work = tmp_path / "work"
@@ -183,6 +183,7 @@ def test_a_core_install_runs_scenarios_and_names_the_extra_a_command_needs(wheel
     refused("-m", "orchestrator", "campaign", "run", "ex/campaigns/speed-step.json", "-o", "c", extra="campaigns")
     assert not (work / "c").exists()
     refused("-m", "auv_study", "bound", "--step-deg", "10", extra="study")
+    refused("-m", "orchestrator", "run", "ex/scenario3.json", "--live", "0", extra="live")
     refused("-m", "auv_study", "robustness", "-o", "r", extra="campaigns")
     api = subprocess.run([str(py), "-c", "from orchestrator import campaigns; campaigns.load('ex/campaigns/speed-step.json')"],
                          cwd=work, env=env,

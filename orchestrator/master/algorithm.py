@@ -134,6 +134,12 @@ class InputModifiers:
         step.fixed[:] = [(k, v) for k, v in step.fixed if k != j] + [(j, float(value))]
         self._changed()
 
+    def set_parameter(self, target: Endpoint | str, value: float, t: float) -> None:
+        """Set the tunable parameter ``target`` before the step from ``t`` (FMI 2.0 allows it in
+        step mode); the FMU's refusal is an FmiCallFailed, as any call's."""
+        target = Endpoint.parse(target) if isinstance(target, str) else target
+        self._steps[target.component].slave.set(target.variable, value, time=t)
+
     def release(self, target: Endpoint | str) -> None:
         target = Endpoint.parse(target) if isinstance(target, str) else target
         step = self._steps[target.component]

@@ -6,6 +6,7 @@ causality and the value arrays it may read -- never the execution itself:
     stepped(k, t)       after step k (k = 0: the initial values at the start time)
     logged(component, status, message, t)   an FMU's or the master's log message
     finished(result)    at the end, after a fault too; may mark the result failed
+    publishes_to(log)   before the run, if it writes MCAP or streams live: channels of its own
 
 ``signals()`` says what an observer reads, so that nobody reads what nobody wants: None for every
 variable, else a set of ``component.variable`` names (empty: none). The MCAP log
@@ -72,6 +73,12 @@ class Observer:
 
     def finished(self, result) -> None:
         pass
+
+    def publishes_to(self, log) -> None:
+        """Called before the run when it writes an MCAP log or streams live: an observer with
+        messages of its own (e.g. a vehicle's pose) adds channels, ``log.add_channel(topic,
+        message_encoding, schema_name, schema_encoding, schema) -> index``, and then publishes
+        on them, ``log.publish(index, t, data)``, into the file and the live stream alike."""
 
 
 class Recorder(Observer):

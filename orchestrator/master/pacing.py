@@ -16,6 +16,7 @@ each takes effect at the next step, and the deadlines start again from there.
 from __future__ import annotations
 
 import collections
+import math
 import threading
 import time
 
@@ -101,7 +102,7 @@ class Pacer(Observer):
         self.end = (now, t)
         if k == self.steps and not self.slow_said:  # a run shorter than a window: judged whole
             achieved = self.achieved()
-            if achieved is not None and achieved < SLOW_MARGIN * factor:
+            if achieved is not None and achieved < SLOW_MARGIN * factor and math.isfinite(factor):
                 self._slow(factor, achieved, "over the whole run")
 
     def _measure(self, now: float, t: float, factor: float) -> None:
@@ -115,7 +116,7 @@ class Pacer(Observer):
         achieved = (t - t_a) / (now - wall_a)
         if self.lowest_window is None or achieved < self.lowest_window:
             self.lowest_window = achieved
-        if achieved < SLOW_MARGIN * factor and not self.slow_said:
+        if achieved < SLOW_MARGIN * factor and not self.slow_said and math.isfinite(factor):
             self._slow(factor, achieved, f"over the last {WINDOW_S:g} s of wall time")
 
     def _slow(self, factor: float, achieved: float, where: str) -> None:
@@ -133,5 +134,7 @@ class Pacer(Observer):
         return (self.end[1] - self.t0) / wall if wall > 0 else None
 
     def finished(self, result) -> None:
+        if not math.isfinite(self.factor):
+            return  # as fast as it could (a live run nobody gave a factor): nothing to report
         result.realtime = {"asked": self.factor, "achieved": self.achieved(), "slowest_window": self.lowest_window,
                            "kept_up": not self.slow_said}

@@ -33,7 +33,8 @@ def info(path: Path) -> dict:
 
 
 def read_channels(path: Path, topics: list[str] | None = None) -> dict[str, dict[str, list]]:
-    """``{topic: {field: [values...], "t": [seconds...]}}`` for JSON channels, CRCs checked. A
+    """``{topic: {field: [values...], "t": [seconds...]}}`` for JSON channels (others are left
+    out), CRCs checked. A
     field that a message lacks (another tool's messages may have optional keys) is None there:
     every list of a channel has one item per message."""
     data: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
@@ -41,6 +42,8 @@ def read_channels(path: Path, topics: list[str] | None = None) -> dict[str, dict
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+            if channel.message_encoding != "json":  # e.g. a pose in Foxglove's protobuf schemas
+                continue
             row = json.loads(message.data)
             cols = data[channel.topic]
             n = counts[channel.topic]

@@ -8,10 +8,17 @@ closed it, or the master died) finishes the file properly. Chunks are flushed to
 ``flush_interval`` seconds, which bounds what is lost if both processes are killed at once.
 
 Frames: one kind byte, a little-endian uint32 length, the payload.
-  S  set-up (JSON): file, flush interval, channels with their variables and selection
+  S  set-up (JSON): file (or none: live only), flush interval, channels with their variables and
+     selection, the live server's settings (or none)
   V  values: steps of (int64 log time, the run's Reals as doubles, its Integers and Booleans as
      int32); each channel says where its values start in either ("offsets")
   L  a /log record (JSON)      M  a metadata record (JSON)      A  an attachment (JSON)
+  C  an observer's channel (JSON: topic, encodings, schema as base64)
+  D  an observer's message: uint16 channel index (in C order), int64 log time, the encoded bytes
+  E  a steering event (JSON: target, value, log_time) on /steering
+
+Each message is encoded once and given to every sink: the MCAP file and, with ``live``, the
+Foxglove WebSocket server (records/live.py).
 """
 from __future__ import annotations
 
@@ -25,6 +32,16 @@ import time
 import orjson
 
 HEADER = struct.Struct("<cI")
+DERIVED = struct.Struct("<Hq")  # a D frame's channel index and log time
+STEERING_SCHEMA = {
+    "title": "orchestrator.Steering", "type": "object",
+    "properties": {
+        "target": {"type": "string", "description": "component.variable that was changed"},
+        "value": {"type": "number", "description": "its value from this time on"},
+        "causality": {"type": "string", "description": "input (fixed from then on) or parameter (tunable)"},
+        "source": {"type": "string", "description": "who changed it (live: a WebSocket client)"},
+    },
+}
 _JSON_TYPES = {"Real": "number", "Integer": "integer", "Boolean": "boolean"}
 FOXGLOVE_LOG_SCHEMA = {
     "title": "foxglove.Log", "type": "object",
@@ -82,16 +99,22 @@ class LogFile:
     """The MCAP file and its channels, fed frame by frame."""
 
     def __init__(self, setup: dict):
-        from mcap.writer import CompressionType, Writer
-
-        self.file = open(setup["path"], "wb")
-        self.writer = Writer(self.file, compression=CompressionType.ZSTD)
-        self.writer.start(profile="", library="auv-heading-cosim orchestrator")
+        self.live = None
+        if setup.get("live"):
+            from .live import LiveSink
+            self.live = LiveSink(setup["live"])
+        self.file = self.writer = None
+        if setup.get("path"):
+            from mcap.writer import CompressionType, Writer
+            self.file = open(setup["path"], "wb")
+            self.writer = Writer(self.file, compression=CompressionType.ZSTD)
+            self.writer.start(profile="", library="auv-heading-cosim orchestrator")
         self.flush_interval = float(setup["flush_interval"])
         self._last_flush = time.monotonic()
-        w = self.writer
-        log_schema = w.register_schema("foxglove.Log", "jsonschema", json.dumps(FOXGLOVE_LOG_SCHEMA).encode())
-        self.log_channel = w.register_channel("/log", "json", log_schema)
+        self.log_channel = self._channel("/log", "json", "foxglove.Log", "jsonschema",
+                                         json.dumps(FOXGLOVE_LOG_SCHEMA).encode())
+        self.steering_channel = None
+        self._derived: list[tuple[int, str]] = []  # (MCAP channel id, topic) of the C frames
         n_real, n_int = setup["reals"], setup["integers"]
         self.step = struct.Struct(f"<q{n_real}d{n_int}i")
         # (channel id, encoder, its Reals' slice, its Integers' and Booleans' slice in a step's
@@ -101,27 +124,54 @@ class LogFile:
             enc = ChannelEncoder(ch["topic"], ch["variables"], ch["selected"])
             if not enc.variables:
                 continue
-            schema_id = w.register_schema(ch["schema"], "jsonschema", enc.schema(ch["title"]))
-            channel_id = w.register_channel(ch["topic"], "json", schema_id, metadata=ch["metadata"])
+            channel_id = self._channel(ch["topic"], "json", ch["schema"], "jsonschema", enc.schema(ch["title"]),
+                                       ch["metadata"])
             nr, ni, nb = enc.counts
             real, integer = 1 + ch["offsets"][0], 1 + n_real + ch["offsets"][1]
-            self._logged.append((channel_id, enc, slice(real, real + nr), slice(integer, integer + ni + nb)))
+            self._logged.append((channel_id, ch["topic"], enc, slice(real, real + nr),
+                                 slice(integer, integer + ni + nb)))
         self.messages = 0
         self.busy = 0.0  # seconds spent encoding and writing messages
         self._sequence = 0
 
+    def _channel(self, topic, encoding, schema_name, schema_encoding, schema: bytes, metadata=None) -> int:
+        """The channel in every sink; its MCAP id (-1 without a file)."""
+        if self.live is not None:
+            self.live.channel(topic, encoding, schema_name, schema_encoding, schema, metadata)
+        if self.writer is None:
+            return -1
+        schema_id = self.writer.register_schema(schema_name, schema_encoding, schema)
+        return self.writer.register_channel(topic, encoding, schema_id, metadata=metadata or {})
+
+    def _add(self, channel_id: int, topic: str, stamp: int, data: bytes, sequence: int = 0) -> None:
+        if self.writer is not None:
+            self.writer.add_message(channel_id, stamp, data, stamp, sequence)
+        if self.live is not None:
+            self.live.log(topic, data, stamp)
+
     def values(self, payload: bytes) -> None:
         start = time.perf_counter()
-        add, logged = self.writer.add_message, self._logged
-        count = 0
-        for record in self.step.iter_unpack(payload):
-            stamp = record[0]
-            for channel_id, enc, reals, integers in logged:
-                add(channel_id, stamp, enc.encode(record[reals] + record[integers]), stamp)
-            count += 1
+        logged = self._logged
+        count, stamp = 0, None
+        if self.live is None:  # the file alone: its own loop, the hot path of every run
+            add = self.writer.add_message
+            for record in self.step.iter_unpack(payload):
+                stamp = record[0]
+                for channel_id, _, enc, reals, integers in logged:
+                    add(channel_id, stamp, enc.encode(record[reals] + record[integers]), stamp)
+                count += 1
+        else:
+            add = self._add
+            for record in self.step.iter_unpack(payload):
+                stamp = record[0]
+                for channel_id, topic, enc, reals, integers in logged:
+                    add(channel_id, topic, stamp, enc.encode(record[reals] + record[integers]))
+                count += 1
+            if stamp is not None:
+                self.live.time(stamp)
         self.messages += count * len(logged)
         now = time.monotonic()
-        if now - self._last_flush >= self.flush_interval:
+        if self.writer is not None and now - self._last_flush >= self.flush_interval:
             self.flush()
             self._last_flush = now
         self.busy += time.perf_counter() - start
@@ -129,8 +179,31 @@ class LogFile:
     def log(self, record: dict) -> None:
         self._sequence += 1
         stamp = record.pop("log_time")
-        self.writer.add_message(self.log_channel, stamp, json.dumps(record).encode(), stamp, self._sequence)
+        self._add(self.log_channel, "/log", stamp, json.dumps(record).encode(), self._sequence)
         self.messages += 1
+
+    def derived_channel(self, spec: dict) -> None:
+        import base64
+        topic = spec["topic"]
+        channel_id = self._channel(topic, spec["message_encoding"], spec["schema_name"], spec["schema_encoding"],
+                                   base64.b64decode(spec["schema"]), spec.get("metadata"))
+        self._derived.append((channel_id, topic))
+
+    def derived(self, payload: bytes) -> None:
+        index, stamp = DERIVED.unpack_from(payload)
+        channel_id, topic = self._derived[index]
+        self._add(channel_id, topic, stamp, payload[DERIVED.size:])
+        self.messages += 1
+
+    def steered(self, event: dict) -> None:
+        if self.steering_channel is None:
+            self.steering_channel = self._channel("/steering", "json", "orchestrator.Steering", "jsonschema",
+                                                  json.dumps(STEERING_SCHEMA).encode())
+        stamp = event.pop("log_time")
+        self._add(self.steering_channel, "/steering", stamp, json.dumps(event).encode())
+        self.messages += 1
+        if self.live is not None:
+            self.live.steered(event["target"], event["value"])
 
     def flush(self) -> None:
         self.writer.flush()
@@ -138,9 +211,14 @@ class LogFile:
 
     def close(self) -> None:
         try:
-            self.writer.finish()
+            if self.live is not None:
+                self.live.close()
         finally:
-            self.file.close()
+            if self.writer is not None:
+                try:
+                    self.writer.finish()
+                finally:
+                    self.file.close()
 
 
 def read_exact(stream, n: int) -> bytes | None:
@@ -170,16 +248,28 @@ def main() -> int:
             if kind == b"V":
                 log.values(payload)
             elif kind == b"S":
-                log = LogFile(json.loads(payload))
+                try:
+                    log = LogFile(json.loads(payload))
+                except Exception as err:  # e.g. the live server's port taken since the master checked it
+                    print(f"cannot start the log: {type(err).__name__}: {err}", file=sys.stderr)
+                    return 1
             elif kind == b"L":
                 log.log(json.loads(payload))
+            elif kind == b"D":
+                log.derived(payload)
+            elif kind == b"C":
+                log.derived_channel(json.loads(payload))
+            elif kind == b"E":
+                log.steered(json.loads(payload))
             elif kind == b"M":
                 record = json.loads(payload)
-                log.writer.add_metadata(record["name"], record["data"])
+                if log.writer is not None:
+                    log.writer.add_metadata(record["name"], record["data"])
             elif kind == b"A":
                 a = json.loads(payload)
-                log.writer.add_attachment(create_time=a["log_time"], log_time=a["log_time"], name=a["name"],
-                                          media_type=a["media_type"], data=a["data"].encode())
+                if log.writer is not None:
+                    log.writer.add_attachment(create_time=a["log_time"], log_time=a["log_time"], name=a["name"],
+                                              media_type=a["media_type"], data=a["data"].encode())
             else:
                 raise ValueError(f"unknown frame kind {kind!r}")
     finally:

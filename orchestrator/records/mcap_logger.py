@@ -29,7 +29,7 @@ from pathlib import Path
 from ..errors import RunFailed
 from ..master.observers import Observable, Observer
 from ..status import Status
-from .logwriter import frame
+from .logwriter import DERIVED, frame
 from .output import LogTarget
 
 # FMI status -> Foxglove Log level (1 debug, 2 info, 3 warning, 4 error, 5 fatal)
@@ -77,12 +77,18 @@ class McapLogger(Observer):
     """The master's side of the log: starts the writer process and feeds it; every method is safe
     to call after a fault, and ``finished`` always is (it returns when the file is finished)."""
 
-    def __init__(self, path: Path, flush_interval: float = 1.0, signals: list[str] | None = None,
-                 every: int = 1):
-        self.path = Path(path)
+    def __init__(self, path: Path | None, flush_interval: float = 1.0, signals: list[str] | None = None,
+                 every: int = 1, live: dict | None = None):
+        """``path`` None: no file, the live server alone (``live``: its settings, records/live.py)."""
+        self.path = Path(path) if path is not None else None
         self.every = every  # log every k-th step and the last (System.output_interval)
         self._last = 0
-        self.target = LogTarget(self.path)  # refuses a second run to the same path
+        self.target = LogTarget(self.path) if path is not None else None  # refuses a second run to the same path
+        self.live = live
+        # live: a step's values go out within 20 ms, not 0.25 s (the writer is on the other core)
+        self.send_seconds = 0.02 if live else SEND_SECONDS
+        self.commands = None  # what live clients asked for (a queue the steering manipulator reads)
+        self.listening = None  # the live server's port, once it listens
         self.flush_interval = flush_interval
         self.signals_ = signals
         self._errors = tempfile.TemporaryFile()
@@ -102,6 +108,38 @@ class McapLogger(Observer):
         self.closed = False
         self.writer_stopped = False
         self.writer_report: dict = {}
+        self._derived = 0
+        self._pending_channels: list[dict] = []
+        self._report_lines: list[str] = []
+        self._reader = None
+        if live:
+            import queue
+            import threading
+            self.commands = queue.SimpleQueue()
+            self._listening = threading.Event()
+            self._reader = threading.Thread(target=self._read_writer, name="live commands", daemon=True)
+            self._reader.start()
+
+    def _read_writer(self) -> None:
+        """The writer's standard output: live clients' requests as they come, the report at the end."""
+        for line in iter(self.process.stdout.readline, b""):
+            try:
+                message = json.loads(line)
+            except ValueError:
+                continue
+            if "listening" in message:
+                self.listening = message["listening"]
+                self._listening.set()
+            elif {"set", "playback", "refused"} & set(message):
+                self.commands.put(message)
+            else:
+                self._report_lines.append(line.decode())
+        self._listening.set()  # the writer ended: nobody waits for a server that is not coming
+
+    def wait_listening(self, timeout: float = 30.0) -> int | None:
+        """The live server's port, once it listens (None: the writer ended first)."""
+        self._listening.wait(timeout)
+        return self.listening
 
     def signals(self) -> set[str] | None:
         if not self.signals_:
@@ -124,8 +162,11 @@ class McapLogger(Observer):
         except (BrokenPipeError, ValueError, OSError):
             self.writer_stopped = True
             raise RunFailed(f"the log writer stopped: {self._writer_error()}; what it wrote is in "
-                            f"{self.target.partial} (python -m orchestrator recover {self.target.partial} "
+                            f"{self._partial()} (python -m orchestrator recover {self._partial()} "
                             f"-o FIXED.mcap)") from None
+
+    def _partial(self) -> str:
+        return str(self.target.partial) if self.target is not None else "(no file: live only)"
 
     def _send_json(self, kind: bytes, obj) -> None:
         self._send(kind, json.dumps(obj).encode())
@@ -157,9 +198,22 @@ class McapLogger(Observer):
         n_real, n_int = blocks.n_reals, blocks.n_integers
         self._arrays = [memoryview(block).cast("B") for block in blocks.numpy() if len(block)]
         self._last = run.steps
-        self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
-                               "reals": n_real, "integers": n_int, "channels": channels})
+        live = None
+        if self.live:
+            live = {**self.live, "name": system.name, "start_ns": ns(system.start), "stop_ns": ns(system.stop)}
+        self._send_json(b"S", {"path": str(self.target.partial) if self.target is not None else None,
+                               "flush_interval": self.flush_interval, "reals": n_real, "integers": n_int,
+                               "channels": channels, "live": live})
         self.started_ = True
+        for spec in self._pending_channels:
+            self._send_json(b"C", spec)
+        self._pending_channels.clear()
+        if self.live:
+            port = self.wait_listening()
+            if port is None:
+                raise RunFailed(f"the live server did not start: {self._writer_error()}")
+            print(f"live: ws://{self.live['host']}:{port} (in Foxglove: Open connection, Foxglove WebSocket)",
+                  file=sys.stderr, flush=True)
         self._metadata("run", {
             "system": str(system.path), "system_sha256": system.sha256, "name": system.name,
             "algorithm": run.algorithm, "order": ",".join(run.order),
@@ -194,8 +248,38 @@ class McapLogger(Observer):
         for values in self._arrays:
             buf += values
         self.messages += self.channels_per_step
-        if len(buf) >= SEND_BYTES or time.monotonic() - self._last_send >= SEND_SECONDS:
+        if len(buf) >= SEND_BYTES or time.monotonic() - self._last_send >= self.send_seconds:
             self._send_values()
+
+    # --- an observer's own channels (e.g. a vehicle's pose) and steering events -----------------
+    def add_channel(self, topic: str, message_encoding: str, schema_name: str, schema_encoding: str,
+                    schema: bytes) -> int:
+        """A channel of another observer's messages, in the file and the live stream; its index."""
+        import base64
+        spec = {"topic": topic, "message_encoding": message_encoding, "schema_name": schema_name,
+                "schema_encoding": schema_encoding, "schema": base64.b64encode(schema).decode()}
+        if self.started_:
+            self._send_json(b"C", spec)
+        else:  # (observers add theirs before the run: sent after the set-up)
+            self._pending_channels.append(spec)
+        self._derived += 1
+        return self._derived - 1
+
+    def publish(self, channel: int, t: float, data: bytes) -> None:
+        if self.closed:
+            return
+        self._send_values()  # in time order with the values
+        self._send(b"D", DERIVED.pack(channel, ns(t)) + data)
+        self.messages += 1
+
+    def steered(self, target: str, value: float, t: float, source: str, causality: str) -> None:
+        """A change applied from ``t`` on: on /steering, so that the run can be replayed."""
+        if self.closed:
+            return
+        self._send_values()
+        self._send_json(b"E", {"target": target, "value": value, "causality": causality, "source": source,
+                               "log_time": ns(t)})
+        self.messages += 1
 
     def logged(self, component: str, status: int, message: str, t: float) -> None:
         if self.closed:
@@ -217,8 +301,9 @@ class McapLogger(Observer):
         try:
             self.close()
         finally:
-            result.messages = self.messages
-            result.output = self.path
+            if self.target is not None:  # (the live stream alone is not the run's output)
+                result.messages = self.messages
+                result.output = self.path
 
     def close(self) -> None:
         """Send what is left, end the writer's input, wait until the file is finished."""
@@ -229,8 +314,9 @@ class McapLogger(Observer):
             if self.started_:
                 self._send_values()
             else:  # the run failed before it started (e.g. at instantiation): a log of its messages
-                self._send_json(b"S", {"path": str(self.target.partial), "flush_interval": self.flush_interval,
-                                       "reals": 0, "integers": 0, "channels": []})
+                self._send_json(b"S", {"path": str(self.target.partial) if self.target is not None else None,
+                                       "flush_interval": self.flush_interval, "reals": 0, "integers": 0,
+                                       "channels": []})
                 self.started_ = True
                 for payload in self._pending_logs:
                     self._send(b"L", payload)
@@ -238,19 +324,26 @@ class McapLogger(Observer):
             self.pipe.close()
         except (BrokenPipeError, RunFailed, ValueError):
             pass
-        out = self.process.stdout.read()
+        if self._reader is not None:
+            self._reader.join(timeout=600)
+            out = "".join(self._report_lines)
+        else:
+            out = self.process.stdout.read().decode()
         self.process.stdout.close()
         self.process.wait(timeout=600)
         if self.process.returncode != 0:
-            self.target.release()
+            if self.target is not None:
+                self.target.release()
             kept = (f"; what was written is in {self.target.partial} (python -m orchestrator recover "
-                    f"{self.target.partial} -o FIXED.mcap)" if self.target.partial.exists() else "")
+                    f"{self.target.partial} -o FIXED.mcap)" if self.target is not None
+                    and self.target.partial.exists() else "")
             raise RunFailed(f"the log writer failed: {self._writer_error()}{kept}")
-        try:
-            self.target.commit()
-        except OSError as err:
-            raise RunFailed(f"cannot move the finished log {self.target.partial} to {self.path}: {err}") from None
-        self.writer_report = json.loads(out.decode().strip().splitlines()[-1]) if out.strip() else {}
+        if self.target is not None:
+            try:
+                self.target.commit()
+            except OSError as err:
+                raise RunFailed(f"cannot move the finished log {self.target.partial} to {self.path}: {err}") from None
+        self.writer_report = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
         written = self.writer_report.get("messages", 0)
         if self.started_ and written != self.messages:
             raise RunFailed(f"the log writer wrote {written} messages of {self.messages}")

@@ -131,7 +131,10 @@ def read_mcap_table(path: Path, signals: list[str] | None = None) -> tuple[np.nd
     schemas = {s.id: s for s in summary.schemas.values()}
     units, topics = {}, []
     for channel in sorted(summary.channels.values(), key=lambda c: c.id):
-        if channel.topic == "/log" or channel.schema_id not in schemas:
+        # signals only: not the log's messages, the steering events, or an observer's messages
+        # in another encoding (a pose in Foxglove's protobuf schemas)
+        if channel.topic in ("/log", "/steering") or channel.schema_id not in schemas \
+                or channel.message_encoding != "json":
             continue
         topics.append(channel.topic)
         props = json.loads(schemas[channel.schema_id].data or b"{}").get("properties", {})

@@ -1,0 +1,125 @@
+"""The vehicle on a map, for a live run and its log: an observer that integrates the position
+from the plant's speed and heading and publishes, in Foxglove's well-known schemas (protobuf,
+foxglove-sdk's messages):
+
+    /vehicle/tf      foxglove.FrameTransform  world -> auv, every 0.1 s of simulated time
+    /vehicle/path    foxglove.PosesInFrame    the track so far, every 1 s
+    /vehicle/scene   foxglove.SceneUpdate     the hull (a box) and the desired heading (an arrow)
+
+The heading model has no sway and no current: the position integrates north' = U cos(psi),
+east' = U sin(psi) (trapezoidal, over every step). Foxglove's 3D frame is right-handed with z up,
+so "world" is east-north-up: x = east, y = north, yaw = pi/2 - psi (a heading is clockwise from
+north). The observer joins a run through the entry point ``orchestrator.live_views`` (any run with
+``--live`` whose system has a ``plant`` with ``psi`` and ``U``), or ``observers=[VehiclePose()]``.
+"""
+from __future__ import annotations
+
+import math
+
+from orchestrator import Observer
+
+TF_EVERY_S, PATH_EVERY_S = 0.1, 1.0
+HULL = (1.6, 0.19, 0.19)  # m, a REMUS-100-sized box (length, beam, height)
+
+
+def _yaw_enu(psi: float) -> float:
+    return math.pi / 2.0 - psi
+
+
+class VehiclePose(Observer):
+    """Needs foxglove-sdk (the [live] extra) for the messages' encoding."""
+
+    def __init__(self, plant: str = "plant", reference: str = "reference"):
+        self.plant, self.reference = plant, reference
+        self.log = None
+        self.north = self.east = 0.0
+        self.track: list[tuple[float, float, float, float]] = []  # (t, east, north, yaw)
+
+    def signals(self):
+        return {f"{self.plant}.psi", f"{self.plant}.U", f"{self.reference}.psi_d"}
+
+    def publishes_to(self, log) -> None:
+        from foxglove.messages import FrameTransform, PosesInFrame, SceneUpdate
+        self.log = log
+        self.channels = {topic: log.add_channel(topic, "protobuf", schema.name, schema.encoding, schema.data)
+                         for topic, schema in (("/vehicle/tf", FrameTransform.get_schema()),
+                                               ("/vehicle/path", PosesInFrame.get_schema()),
+                                               ("/vehicle/scene", SceneUpdate.get_schema()))}
+
+    def started(self, run) -> None:
+        view = run.components[self.plant]
+        names = [v.name for v in view.variables]
+        reals = view.arrays[0]
+        self._psi, self._U = (lambda i, j: (lambda: reals[i], lambda: reals[j]))(names.index("psi"), names.index("U"))
+        ref = run.components.get(self.reference)
+        if ref is not None and "psi_d" in [v.name for v in ref.variables]:
+            k, ref_reals = [v.name for v in ref.variables].index("psi_d"), ref.arrays[0]
+            self._psi_d = lambda: ref_reals[k]
+        else:
+            self._psi_d = self._psi
+        self._h = run.system.step
+        self._tf_every = max(1, round(TF_EVERY_S / self._h))
+        self._path_every = max(1, round(PATH_EVERY_S / self._h))
+        self._last = None
+
+    def stepped(self, k: int, t: float) -> None:
+        psi, U = self._psi(), self._U()
+        if self._last is not None:  # trapezoidal over the step just taken
+            psi0, U0 = self._last
+            h = self._h
+            self.north += 0.5 * h * (U0 * math.cos(psi0) + U * math.cos(psi))
+            self.east += 0.5 * h * (U0 * math.sin(psi0) + U * math.sin(psi))
+        self._last = (psi, U)
+        if self.log is None:
+            return
+        if k % self._tf_every == 0:
+            self.track.append((t, self.east, self.north, _yaw_enu(psi)))
+            self._publish_pose(t, psi)
+        if k % self._path_every == 0:
+            self._publish_path(t)
+
+    def _publish_pose(self, t: float, psi: float) -> None:
+        from foxglove.messages import (ArrowPrimitive, Color, CubePrimitive, FrameTransform, Pose, Quaternion,
+                                       SceneEntity, SceneUpdate, Vector3)
+        stamp = _timestamp(t)
+        position = Vector3(x=self.east, y=self.north, z=0.0)
+        self.log.publish(self.channels["/vehicle/tf"], t, FrameTransform(
+            timestamp=stamp, parent_frame_id="world", child_frame_id="auv", translation=position,
+            rotation=_quaternion(_yaw_enu(psi))).encode())
+        desired = _yaw_enu(self._psi_d())
+        scene = SceneUpdate(entities=[SceneEntity(
+            timestamp=stamp, frame_id="world", id="auv", frame_locked=False,
+            cubes=[CubePrimitive(pose=Pose(position=position, orientation=_quaternion(_yaw_enu(psi))),
+                                 size=Vector3(x=HULL[0], y=HULL[1], z=HULL[2]),
+                                 color=Color(r=1.0, g=0.8, b=0.1, a=1.0))],
+            arrows=[ArrowPrimitive(pose=Pose(position=position, orientation=_quaternion(desired)),
+                                   shaft_length=2.0, shaft_diameter=0.05, head_length=0.4, head_diameter=0.15,
+                                   color=Color(r=0.2, g=0.6, b=1.0, a=1.0))])])
+        self.log.publish(self.channels["/vehicle/scene"], t, scene.encode())
+
+    def _publish_path(self, t: float) -> None:
+        from foxglove.messages import Pose, PosesInFrame, Vector3
+        poses = [Pose(position=Vector3(x=e, y=n, z=0.0), orientation=_quaternion(yaw)) for _, e, n, yaw in self.track]
+        self.log.publish(self.channels["/vehicle/path"], t,
+                         PosesInFrame(timestamp=_timestamp(t), frame_id="world", poses=poses).encode())
+
+
+def _timestamp(t: float):
+    from foxglove.messages import Timestamp
+    stamp = int(round(t * 1e9))
+    return Timestamp(sec=stamp // 1_000_000_000, nsec=stamp % 1_000_000_000)
+
+
+def _quaternion(yaw: float):
+    from foxglove.messages import Quaternion
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def views(system) -> list[Observer]:
+    """The entry point ``orchestrator.live_views``: the pose of a system with a plant that has a
+    heading and a speed."""
+    plant = next((c for c in system.components if c.name == "plant"), None)
+    if plant is None:
+        return []
+    names = {v.name for v in system.descriptions[plant.name].modelVariables}
+    return [VehiclePose()] if {"psi", "U"} <= names else []
