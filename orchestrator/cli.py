@@ -109,6 +109,21 @@ def _paced(realtime: dict) -> str:
     return text
 
 
+def _steering_of(path: str) -> list | None:
+    """[SteeringReplay] of a steered run's log, or None after saying why it cannot be read."""
+    from .master.steering import SteeringReplay
+    try:
+        replay = SteeringReplay.from_mcap(Path(path))
+    except Exception as err:
+        print(f"error: --replay-steering {path}: cannot read its /steering channel ({type(err).__name__}: {err})",
+              file=sys.stderr)
+        return None
+    if not replay.pending:
+        print(f"warning: --replay-steering {path}: the log records no change (no /steering messages)",
+              file=sys.stderr)
+    return [replay]
+
+
 def cmd_run(args) -> int:
     try:
         system = _system(args, build=not args.no_build)
@@ -124,8 +139,14 @@ def cmd_run(args) -> int:
         output_path(system, out)
         if Path(out).is_file() and not args.quiet:
             print(f"replacing the log {out}", file=sys.stderr)
+        replay = []
+        if getattr(args, "replay_steering", None):
+            replay = _steering_of(args.replay_steering)
+            if replay is None:
+                return EXIT_INVALID
         result = simulate(system, record=None, output=out, progress=not args.quiet, handle_signals=True,
-                          realtime=getattr(args, "realtime", None), live=getattr(args, "live", None))
+                          realtime=getattr(args, "realtime", None), live=getattr(args, "live", None),
+                          manipulators=replay)
     except InvalidSystem as err:
         _print_problems(err.problems)
         return EXIT_INVALID
@@ -433,6 +454,8 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--live", nargs="?", const="8765", metavar="[HOST:]PORT",
                      help="stream the run to a Foxglove WebSocket server (default port 8765, localhost unless a "
                           "host is given; 0: any free port) and take parameter sets and pause/play from the app")
+    run.add_argument("--replay-steering", metavar="STEERED.mcap",
+                     help="apply the changes a steered run recorded on its /steering channel, at the same times")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no warnings")
     run.set_defaults(func=cmd_run)
 

@@ -201,6 +201,11 @@ def test_a_live_client_receives_the_log_s_messages_and_steers_a_gain_that_replay
     plain = orchestrator.simulate(ROOT / "ssp" / "scenario3.json", stop_time=10.0, record=["plant.psi"])
     steered = np.array(read_channels(live["log"], ["/plant"])["/plant"]["psi"])
     assert np.array_equal(replay["plant.psi"], steered)
+    by_cli = _cli("run", ROOT / "ssp" / "scenario3.json", "--stop-time", "10", "--replay-steering", live["log"],
+                  "-o", tmp_path / "replay.csv", "-q")
+    assert by_cli.returncode == 0, by_cli.stderr
+    import pandas as pd
+    assert np.array_equal(pd.read_csv(tmp_path / "replay.csv")["plant.psi"].to_numpy(), steered)
     before = replay.time <= applied + 1e-9
     assert np.array_equal(plain["plant.psi"][before], steered[before])
     assert not np.array_equal(plain["plant.psi"][~before], steered[~before])  # the change changed the run
@@ -282,13 +287,18 @@ def test_the_vehicle_s_pose_in_the_log_is_foxglove_s_schema_and_the_integrated_t
         assert tf.timestamp.seconds * 10**9 + tf.timestamp.nanos == int(round(when * 1e9))  # google.protobuf.Timestamp
     assert abs(north[-1]) + abs(east[-1]) > 10.0  # it went somewhere: 80 s at 0.4-0.8 m/s
     scenes = _decoded(log, "/vehicle/scene")
-    for when, scene in scenes[::50]:
+    assert len(scenes) == 161
+    for when, scene in scenes[::10]:  # the arrow in the auv frame: with the frame's yaw, the desired heading's
         k = int(round(when / 0.01))
-        arrow = scene.entities[0].arrows[0].pose.orientation
-        yaw = 2.0 * math.atan2(arrow.z, arrow.w)
+        entity = scene.entities[0]
+        assert entity.frame_id == "auv" and entity.frame_locked
+        arrow = entity.arrows[0].pose.orientation
+        yaw = 2.0 * math.atan2(arrow.z, arrow.w) + (math.pi / 2 - psi[k])
         assert math.remainder(yaw - (math.pi / 2 - psi_d[k]), 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
     path = _decoded(log, "/vehicle/path")
-    assert len(path) == 81 and len(path[-1][1].poses) == 801
+    assert len(path) == 41 and len(path[-1][1].poses) == 81  # every 2 s, a pose a second
+    for (e, n), pose in zip(((east[k], north[k]) for k in range(0, 8001, 100)), path[-1][1].poses):
+        assert pose.position.x == pytest.approx(e, abs=1e-9) and pose.position.y == pytest.approx(n, abs=1e-9)
 
 
 def test_the_shipped_foxglove_layout_is_current_and_names_only_what_a_live_run_logs(tmp_path):

@@ -32,6 +32,7 @@ class Pacer(Observer):
         if not factor > 0:
             raise ValueError(f"real-time factor {factor!r}: valid is a number > 0")
         self.factor = float(factor)
+        self._free = math.isinf(self.factor)
         self.say = say or (lambda text: None)   # one message, e.g. to the log and the terminal
         self.stop_requested = stop_requested    # a pause ends when the run is asked to stop
         self._origin = None                      # (wall, simulated time) the deadlines count from
@@ -62,6 +63,7 @@ class Pacer(Observer):
         with self._lock:
             self.factor = float(factor)
             self._rebase = True
+            self._free = False
 
     @property
     def paused(self) -> bool:
@@ -72,6 +74,8 @@ class Pacer(Observer):
         self.steps = run.steps
 
     def stepped(self, k: int, t: float) -> None:
+        if self._free and self._running.is_set() and self._origin is not None:
+            return  # no factor (a live run nobody paced yet): nothing to wait for, nothing to measure
         now = time.monotonic()
         if self._origin is None:  # the initial values: the clock starts here
             self._origin = (now, t)

@@ -43,6 +43,8 @@ class LiveSink:
         self.speed = float(config.get("factor") or 1.0)
         self.paused = False
         self.channels: dict[str, foxglove.Channel] = {}
+        # (client, channel topic) subscriptions: with none, the writer skips this sink altogether
+        self.subscriptions: set = set()
         listener = _Listener(self)
         self.server = foxglove.start_server(
             name=config.get("name") or "orchestrator", host=config["host"], port=int(config["port"]),
@@ -108,6 +110,12 @@ class LiveSink:
 class _Listener(ServerListener):
     def __init__(self, sink: LiveSink):
         self.sink = sink
+
+    def on_subscribe(self, client, channel):
+        self.sink.subscriptions.add((client.id, channel.topic))
+
+    def on_unsubscribe(self, client, channel):
+        self.sink.subscriptions.discard((client.id, channel.topic))
 
     def on_get_parameters(self, client, param_names, request_id=None):
         names = param_names or sorted(self.sink.values)

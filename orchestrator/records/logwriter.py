@@ -153,13 +153,20 @@ class LogFile:
         start = time.perf_counter()
         logged = self._logged
         count, stamp = 0, None
-        if self.live is None:  # the file alone: its own loop, the hot path of every run
-            add = self.writer.add_message
-            for record in self.step.iter_unpack(payload):
-                stamp = record[0]
-                for channel_id, _, enc, reals, integers in logged:
-                    add(channel_id, stamp, enc.encode(record[reals] + record[integers]), stamp)
-                count += 1
+        if self.live is None or not self.live.subscriptions:  # the file alone: the hot path of every run
+            if self.writer is not None:
+                add = self.writer.add_message
+                for record in self.step.iter_unpack(payload):
+                    stamp = record[0]
+                    for channel_id, _, enc, reals, integers in logged:
+                        add(channel_id, stamp, enc.encode(record[reals] + record[integers]), stamp)
+                    count += 1
+            else:  # live alone, nobody subscribed: nothing to encode
+                for record in self.step.iter_unpack(payload):
+                    stamp = record[0]
+                    count += 1
+            if self.live is not None and stamp is not None:
+                self.live.time(stamp)
         else:
             add = self._add
             for record in self.step.iter_unpack(payload):
