@@ -328,3 +328,31 @@ def test_the_shipped_foxglove_layout_is_current_and_names_only_what_a_live_run_l
     assert topics <= set(fields)
     panels = set(re.findall(r'"panelType": "([A-Za-z]+)"', text))
     assert panels == {"Plot", "ThreeDee", "Parameters"}
+
+
+def test_pause_resume_and_a_new_factor_from_another_thread_as_the_live_app_sends_them():
+    """Paced at 2x, 6 s of simulated time: paused 0.6 s after 0.5 s of wall time, then at 4x from
+    1.5 s: 0.5 s (1 s simulated) + 0.6 s paused + 0.4 s (0.8 s) + 4.2 s / 4 = 2.55 s."""
+    import threading
+    from orchestrator import Pacer
+    pacer = Pacer(2.0)
+    start = {}
+
+    def app():
+        time.sleep(0.5)
+        pacer.pause()
+        time.sleep(0.6)
+        pacer.resume()
+        time.sleep(0.4)
+        pacer.set_factor(4.0)
+
+    class Start(Observer):
+        def stepped(self, k, t):
+            if k == 0:
+                start["wall"] = time.monotonic()
+                threading.Thread(target=app, daemon=True).start()
+
+    result = orchestrator.simulate(SCENARIO1, stop_time=6.0, record=None, observers=[Start(), pacer])
+    wall = time.monotonic() - start["wall"]
+    assert result.completed and abs(wall - 2.55) < 0.08, wall
+    assert pacer.paused_s == pytest.approx(0.6, abs=0.05)
