@@ -37,6 +37,7 @@ class VehiclePose(Observer):
         self.log = None
         self.north = self.east = 0.0
         self.track: list[tuple[float, float, float, float]] = []  # (t, east, north, yaw)
+        self._poses: list = []  # the same as foxglove Poses
 
     def signals(self):
         return {f"{self.plant}.psi", f"{self.plant}.U", f"{self.reference}.psi_d"}
@@ -81,6 +82,9 @@ class VehiclePose(Observer):
             return
         if k % self._track_every == 0:
             self.track.append((t, self.east, self.north, _yaw_enu(psi)))
+            from foxglove.messages import Pose, Vector3  # each pose made once: the track is sent again and again
+            self._poses.append(Pose(position=Vector3(x=self.east, y=self.north, z=0.0),
+                                    orientation=_quaternion(_yaw_enu(psi))))
         self._publish_pose(t, psi)
         if k % self._scene_every == 0:
             self._publish_scene(t, psi)
@@ -110,10 +114,9 @@ class VehiclePose(Observer):
         self.log.publish(self.channels["/vehicle/scene"], t, scene.encode())
 
     def _publish_path(self, t: float) -> None:
-        from foxglove.messages import Pose, PosesInFrame, Vector3
-        poses = [Pose(position=Vector3(x=e, y=n, z=0.0), orientation=_quaternion(yaw)) for _, e, n, yaw in self.track]
+        from foxglove.messages import PosesInFrame
         self.log.publish(self.channels["/vehicle/path"], t,
-                         PosesInFrame(timestamp=_timestamp(t), frame_id="world", poses=poses).encode())
+                         PosesInFrame(timestamp=_timestamp(t), frame_id="world", poses=self._poses).encode())
 
 
 def _timestamp(t: float):

@@ -101,6 +101,7 @@ class McapLogger(Observer):
         self.channels_per_step = 0
         self._arrays: list = []
         self._buffer = bytearray()
+        self._held = bytearray()  # whole frames waiting for the next write (values, observers' messages)
         self._last_send = time.monotonic()
         self._pending_logs: list[bytes] = []
         self._sequence = 0
@@ -155,15 +156,10 @@ class McapLogger(Observer):
         return None if "*" in chosen else chosen
 
     def _send(self, kind: bytes, payload: bytes) -> None:
-        if self.writer_stopped:
-            return  # said once (the run ends on it); the messages of the fault path go nowhere
-        try:
-            self.pipe.write(frame(kind, payload))
-        except (BrokenPipeError, ValueError, OSError):
-            self.writer_stopped = True
-            raise RunFailed(f"the log writer stopped: {self._writer_error()}; what it wrote is in "
-                            f"{self._partial()} (python -m orchestrator recover {self._partial()} "
-                            f"-o FIXED.mcap)") from None
+        """One frame now, after whatever is held (the order of everything sent is kept)."""
+        if self._buffer or self._held:
+            self._send_values()
+        self._send_frames(frame(kind, payload))
 
     def _partial(self) -> str:
         return str(self.target.partial) if self.target is not None else "(no file: live only)"
@@ -173,9 +169,30 @@ class McapLogger(Observer):
 
     def _send_values(self) -> None:
         if self._buffer:
-            self._send(b"V", bytes(self._buffer))
+            self._held += frame(b"V", bytes(self._buffer))
             self._buffer.clear()
+        if self._held:  # one write for the values and the messages held with them
+            held, self._held = bytes(self._held), bytearray()
+            self._send_frames(held)
         self._last_send = time.monotonic()
+
+    def _send_frames(self, frames: bytes) -> None:
+        if self.writer_stopped:
+            return  # said once (the run ends on it); the messages of the fault path go nowhere
+        try:
+            self.pipe.write(frames)
+        except (BrokenPipeError, ValueError, OSError):
+            self.writer_stopped = True
+            raise RunFailed(f"the log writer stopped: {self._writer_error()}; what it wrote is in "
+                            f"{self._partial()} (python -m orchestrator recover {self._partial()} "
+                            f"-o FIXED.mcap)") from None
+
+    def _hold(self, kind: bytes, payload: bytes) -> None:
+        """A frame after the values so far, sent with the next batch (the order kept, no write now)."""
+        if self._buffer:
+            self._held += frame(b"V", bytes(self._buffer))
+            self._buffer.clear()
+        self._held += frame(kind, payload)
 
     def _writer_error(self) -> str:
         self._errors.seek(0)
@@ -248,7 +265,7 @@ class McapLogger(Observer):
         for values in self._arrays:
             buf += values
         self.messages += self.channels_per_step
-        if len(buf) >= SEND_BYTES or time.monotonic() - self._last_send >= self.send_seconds:
+        if len(buf) + len(self._held) >= SEND_BYTES or time.monotonic() - self._last_send >= self.send_seconds:
             self._send_values()
 
     # --- an observer's own channels (e.g. a vehicle's pose) and steering events -----------------
@@ -268,8 +285,7 @@ class McapLogger(Observer):
     def publish(self, channel: int, t: float, data: bytes) -> None:
         if self.closed:
             return
-        self._send_values()  # in time order with the values
-        self._send(b"D", DERIVED.pack(channel, ns(t)) + data)
+        self._hold(b"D", DERIVED.pack(channel, ns(t)) + data)  # in time order with the values
         self.messages += 1
 
     def steered(self, target: str, value: float, t: float, source: str, causality: str) -> None:
