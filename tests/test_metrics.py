@@ -122,3 +122,29 @@ def test_window_text_is_checked():
         parse_window("30-80")
     with pytest.raises(ValueError, match="after START"):
         parse_window("80:30")
+
+
+def _channels(t, psi, psi_d):
+    """The channels auv_study.metrics.compute reads, for a synthetic heading (actuators at rest)."""
+    zeros = np.zeros_like(t)
+    plant = {"t": t, "psi": psi, "delta": zeros, "u_bow": zeros, "b_rudder": zeros, "b_bow": zeros, "tau_act": zeros}
+    return {"/plant": plant, "/reference": {"t": t, "psi_d": psi_d, "U_cmd": np.full_like(t, 0.4)},
+            "/allocator": {"t": t, "delta_cmd": zeros, "u_bow_cmd": zeros, "tau_c": zeros}}
+
+
+@pytest.mark.parametrize("inside_s, held", [(6.0, 0.0), (7.9, 0.0), (8.1, 1.0), (20.0, 1.0)])
+def test_band_held_needs_the_band_for_a_whole_disturbance_period_not_only_the_hold(inside_s, held):
+    """A turn that enters the 1 deg band ``inside_s`` before the window's end and stays: it has
+    settled for the 5 s hold whenever inside_s > 5 s, but holds the band (band_held) only if it
+    stays for a whole disturbance period T_d = 8 s, the one the run's metadata gives."""
+    from auv_study.metrics import compute
+    h, end = 0.01, 40.0
+    t = np.round(np.arange(0.0, end + h / 2, h), 10)
+    target = math.radians(30.0)
+    # 1.5 deg off, then 0.5 deg: a peak to peak of 1 deg, inside the band's width, so that only
+    # the time spent in the band can tell (the ripple test alone passes it)
+    psi = np.where(t < end - inside_s, target - math.radians(1.5), target - math.radians(0.5))
+    meta = {"parameters/plant": {"T_d": "8.0"}, "run": {"name": "synthetic"}}
+    m = compute(_channels(t, psi, np.full_like(t, target)), meta)
+    assert math.isfinite(m.settling_1deg_s) == (inside_s > 5.0)
+    assert m.band_held == held, (inside_s, m.settling_1deg_s)
