@@ -156,3 +156,49 @@ def test_the_controller_reads_only_what_a_vehicle_measures():
         doc = json.loads((ROOT / "ssp" / "campaigns" / f"{kind}-best.json").read_text())
         # a campaign varies the plant (the truth) and the scenario; the controller keeps its nominal model
         assert not [t for t in doc["set"] if t.startswith("controller.")], kind
+
+
+def _recommended_files():
+    """Every recommended scenario file and every campaign run on one (ssp/*_best.json)."""
+    import json
+    from fmu_harness import ROOT
+    scenarios = sorted((ROOT / "ssp").glob("*_best.json"))
+    names = {p.name for p in scenarios}
+    campaigns = [p for p in sorted((ROOT / "ssp" / "campaigns").glob("*.json"))
+                 if (p.parent / json.loads(p.read_text())["system"]).resolve().name in names]
+    return scenarios, campaigns
+
+
+def test_no_component_of_the_recommended_controller_is_told_the_plant_s_truth():
+    """What the vehicle knows is its nominal model (the FMUs' own start values, "Nominal model: ..."),
+    its measurements and its mission. In every recommended scenario file no reference, controller
+    or allocator parameter of the nominal model differs from that; every campaign on one sets the
+    plant (the truth it varies) and the mission's tables only; and the components other than the
+    plant read only the plant's measured outputs."""
+    import json
+    from fmpy import read_model_description
+    from fmu_harness import FMU_DIR
+    scenarios, campaigns = _recommended_files()
+    assert len(scenarios) == 3 and len(campaigns) >= 4, (scenarios, campaigns)
+    measured = {"plant.psi", "plant.r", "plant.U"}
+    mission = {"reference.heading_table_deg", "reference.speed_table"}
+    for path in scenarios:
+        doc = json.loads(path.read_text())
+        fmus = {c["name"]: c["fmu"].rsplit("/", 1)[-1] for c in doc["components"]}
+        for comp in doc["components"]:
+            if comp["name"] == "plant":
+                continue
+            md = read_model_description(str(FMU_DIR / fmus[comp["name"]]))
+            nominal = {v.name: float(v.start) for v in md.modelVariables
+                       if (v.description or "").startswith("Nominal model:")}
+            assert comp["name"] == "allocator" or nominal, comp["name"]  # (each has one, or the test reads nothing)
+            for name, value in comp["parameters"].items():
+                if name in nominal:
+                    assert float(value) == nominal[name], (path.name, comp["name"], name, value)
+        for c in doc["connections"]:
+            if c["from"].startswith("plant.") and not c["to"].startswith("plant."):
+                assert c["from"] in measured, (path.name, c)
+    for path in campaigns:
+        doc = json.loads(path.read_text())
+        told = [t for t in doc["set"] if not t.startswith("plant.") and t not in mission]
+        assert not told, (path.name, told)
