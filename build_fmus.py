@@ -199,6 +199,13 @@ def names() -> tuple[str, ...]:
     return FMU_NAMES
 
 
+def result_packages() -> tuple[str, ...]:
+    """What these FMUs' results depend on besides the master (the builder interface): the models'
+    numerics, the QP solver, the FMU runtime. A campaign's workers must have the client's versions;
+    the log records them."""
+    return ("numpy", "scipy", "piqp", "pythonfmu")
+
+
 def portable_parameters(name: str, parameters: dict) -> dict:
     """``name``'s parameters without Strings, for tools that pass none (the builder interface's
     optional hook, used by the SSP export): the Reference's tables as its numeric twins."""

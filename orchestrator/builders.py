@@ -12,6 +12,9 @@ object with
         ``--self-contained``)
     portable_parameters(name, parameters) -> dict, optional: the same parameters without String
         values, for tools that pass none to an FMU (the SSP export writes those)
+    result_packages() -> iterable of distribution names, optional: what its FMUs' results depend
+        on (orchestrator/provenance.py: the log records their versions, a campaign's workers must
+        have the client's)
 
 ``run`` asks the builders for every ``.fmu`` of the system whose stem one of them knows.
 """

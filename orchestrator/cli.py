@@ -417,11 +417,11 @@ class PrintVersion(argparse.Action):
 
 def version_line() -> str:
     """One line: this package's version and those of what it runs on."""
-    from . import __version__
-    from .campaigns.runner import versions
-    v = versions()
-    return (f"orchestrator {__version__} (auv-heading-cosim {v['auv-heading-cosim']}); Python {v['python']}; "
-            + "; ".join(f"{k} {v[k]}" for k in ("fmpy", "pythonfmu", "piqp", "numpy")))
+    from . import __version__, provenance
+    v = provenance.tool_versions()
+    project = provenance.distribution()
+    return (f"orchestrator {__version__} ({project} {v[project]}); Python {v['python']}; "
+            + "; ".join(f"{k} {value}" for k, value in v.items() if k not in (project, "python")))
 
 
 def parser() -> argparse.ArgumentParser:
@@ -429,7 +429,7 @@ def parser() -> argparse.ArgumentParser:
                                 description="Fixed-step co-simulation: FMUs connected by a system file, "
                                             "stepped by fmpy, logged to MCAP.")
     p.add_argument("--version", action=PrintVersion, nargs=0,
-                   help="the versions of this package, Python, fmpy, pythonfmu, piqp and numpy")
+                   help="the versions of this package, Python, and what its runs depend on")
     sub = p.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="build missing FMUs, validate and run a system file, or one FMU alone")

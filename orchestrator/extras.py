@@ -9,23 +9,15 @@ same way (the study's optimiser: ``[study]``).
 from __future__ import annotations
 
 import importlib.util
-from functools import lru_cache
 
 
 class MissingExtra(ImportError):
     """A command needs a package the install lacks; the message names the extra that has it."""
 
 
-@lru_cache(maxsize=1)
-def distribution() -> str:
-    """The installed distribution this package came with (what ``pip install NAME[extra]`` takes)."""
-    from importlib.metadata import packages_distributions
-    names = packages_distributions().get(__name__.split(".")[0], [])
-    return names[0] if names else __name__.split(".")[0]
-
-
 def require(what: str, extra: str, *modules: str) -> None:
     """Raise ``MissingExtra`` unless every one of ``modules`` can be imported."""
+    from .provenance import distribution
     missing = [m for m in modules if importlib.util.find_spec(m) is None]
     if missing:
         raise MissingExtra(f"{what} needs {', '.join(missing)}, which this install lacks: "

@@ -44,3 +44,35 @@ def test_no_code_of_the_master_names_the_vehicle_s_signals():
                 assert not VEHICLE_WORDS.search(text), f"{path.relative_to(ROOT)}: {text!r}"
             elif isinstance(node, ast.Name):
                 assert not VEHICLE_WORDS.fullmatch(node.id), f"{path.relative_to(ROOT)}: name {node.id}"
+
+
+# Packages of this project's FMUs and the project's own name: the master learns them from the
+# builders' entry point and the package metadata (orchestrator/provenance.py), never a literal.
+PROJECT_WORDS = re.compile(r"\b(piqp|scipy|pythonfmu|auv-heading-cosim|auv_heading_cosim)\b")
+# The SSP annotations' namespace and type (systems/ssp.py) are a file format's identifiers, written
+# in archives other tools read: they stay what they were.
+FORMAT_IDENTIFIERS = ("https://github.com/auv-heading-cosim/ssp-annotations", "org.auv-heading-cosim.master")
+
+
+def test_no_code_of_the_master_names_the_project_or_its_fmus_packages():
+    for path in master_modules():
+        tree = ast.parse(path.read_text())
+        docstrings = {id(n.body[0].value) for n in ast.walk(tree)
+                      if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))
+                      and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings \
+                    and node.value not in FORMAT_IDENTIFIERS:
+                assert not PROJECT_WORDS.search(node.value), f"{path.relative_to(ROOT)}: {node.value!r}"
+
+
+def test_the_versions_a_run_records_come_from_the_builders_and_the_metadata():
+    """Independent: the builder module's own declaration and importlib's metadata."""
+    from importlib.metadata import version
+    import build_fmus
+    from orchestrator import provenance
+    v = provenance.worker_versions()
+    for pkg in build_fmus.result_packages():
+        assert v[pkg] == version(pkg), pkg
+    assert provenance.distribution() == "auv-heading-cosim" and v["auv-heading-cosim"] == version("auv-heading-cosim")
+    assert set(provenance.tool_versions()) >= set(build_fmus.result_packages()) | {"fmpy", "mcap", "python"}

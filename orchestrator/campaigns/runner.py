@@ -11,8 +11,9 @@ service, a lab's machines; docs/campaigns.md): the system travels in each case's
 each FMU once per worker as bytes (``FmuStore``, a worker plugin: unpacked into the worker's own
 folder under its sha256 and reused by every later case there), and a case's log comes back as
 bytes in its row, for the client to write into ``DIR/logs``. Before any case runs, the client asks
-every worker for its versions of the project, Python, fmpy, numpy and piqp, and refuses a
-mismatch in one line naming the worker and both versions.
+every worker for the versions its results depend on (orchestrator/provenance.py: the project,
+Python, fmpy and what the FMUs' builder names), and refuses a mismatch in one line naming the
+worker and both versions.
 
 In the worker (``run_case``) each case is one ``orchestrator.simulate`` of the system with the
 case's parameters, recording only the signals the metrics read, no log unless asked; the checked
@@ -23,11 +24,9 @@ retry the case on another worker, and after ``retries`` deaths the case is ``cra
 """
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
-import platform
 import socket
 import sys
 import time
@@ -35,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import provenance
 from . import metrics as metric_kinds
 
 FLUSH_ROWS, FLUSH_SECONDS = 16, 2.0
@@ -86,13 +86,6 @@ def _system(payload: dict):
     return system
 
 
-def worker_versions() -> dict:
-    """What a case's results depend on, in this process (compared with the client's at start)."""
-    v = versions(RESULT_PACKAGES)
-    return {"auv-heading-cosim": v["auv-heading-cosim"], "python": ".".join(v["python"].split(".")[:2]),
-            "fmpy": v["fmpy"], "numpy": v["numpy"], "piqp": v["piqp"]}
-
-
 def run_case(payload: dict) -> dict:
     """One case: simulate, compute the metrics, return its row."""
     from ..api import TIMEOUT, simulate
@@ -141,23 +134,6 @@ def run_case(payload: dict) -> dict:
 # --- in the client ---------------------------------------------------------------------------------
 class CampaignError(Exception):
     """The campaign cannot start (exit 2): the message says why and what to do."""
-
-
-RESULT_PACKAGES = ("auv-heading-cosim", "fmpy", "numpy", "piqp")  # what a worker must have as the client has
-RECORDED_PACKAGES = ("auv-heading-cosim", "fmpy", "pythonfmu", "numpy", "scipy", "piqp", "mcap", "dask",
-                     "distributed", "pandas", "pyarrow")  # what campaign.json records
-
-
-@functools.lru_cache(maxsize=4)  # importlib.metadata reads each package's files: 6 ms a package
-def versions(packages: tuple[str, ...] = RECORDED_PACKAGES) -> dict:
-    from importlib.metadata import PackageNotFoundError, version
-    out = {"python": platform.python_version()}
-    for pkg in packages:
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
 
 
 def _all_rows(out_dir: Path):
@@ -435,7 +411,7 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
         except BaseException:
             _close(client, cluster)
             raise
-    record = {**campaign.resolved(), "versions": versions(), "case_keys": [c.key for c in campaign.cases],
+    record = {**campaign.resolved(), "versions": provenance.recorded_versions(), "case_keys": [c.key for c in campaign.cases],
               "runs": run_number, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     staged = out_dir / (CAMPAIGN_JSON + ".tmp")
     staged.write_text(json.dumps(record, indent=1, default=str))
@@ -533,15 +509,17 @@ def _close(client, cluster) -> None:
 
 
 def _check_workers(client) -> None:
-    """Every worker runs what the client runs (project, Python minor, fmpy, numpy, piqp), or the
+    """Every worker runs what the client runs (provenance.worker_versions: the project, Python to
+    its minor version, fmpy and the packages the FMUs' builders name), or the
     campaign is refused before any case: an FMU that embeds Python runs in the worker's own
     interpreter, so another numpy there is another result, or a failure in every case."""
-    mine = worker_versions()
+    mine = provenance.worker_versions()
+    project = provenance.distribution()
     try:
-        theirs = client.run(worker_versions)
+        theirs = client.run(provenance.worker_versions)
     except Exception as err:  # the project missing on a worker: the function cannot be unpickled there
         raise CampaignError(f"the Dask workers cannot run this project ({type(err).__name__}: {str(err)[:160]}); "
-                            f"install auv-heading-cosim {mine['auv-heading-cosim']} with Python {mine['python']} "
+                            f"install {project} {mine.get(project)} with Python {mine['python']} "
                             f"on every worker") from None
     bad = []
     for address, v in sorted(theirs.items()):

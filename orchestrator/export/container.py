@@ -65,8 +65,9 @@ def _fmucontainer() -> str:
         return str(exe)
     found = shutil.which("fmucontainer")
     if found is None:
-        raise RuntimeError("fmucontainer (fmu-manipulation-toolbox) is not installed: "
-                           "pip install \"auv-heading-cosim[container]\" (or pip install fmu-manipulation-toolbox)")
+        from ..provenance import distribution
+        raise RuntimeError(f"fmucontainer (fmu-manipulation-toolbox) is not installed: pip install "
+                           f"\"{distribution()}[container]\" (or pip install fmu-manipulation-toolbox)")
     return found
 
 

@@ -94,7 +94,7 @@ def recover(broken: Path, fixed: Path) -> dict:
             stopped = f"{type(err).__name__}: {err}"
     with open(fixed, "wb") as out:
         w = Writer(out, compression=CompressionType.ZSTD)
-        w.start(profile="", library="auv-heading-cosim orchestrator recover")
+        w.start(profile="", library="orchestrator recover")
         schema_ids = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in schemas.items()}
         channel_ids = {cid: w.register_channel(c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0),
                                                dict(c.metadata)) for cid, c in channels.items()}

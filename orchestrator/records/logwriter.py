@@ -108,7 +108,7 @@ class LogFile:
             from mcap.writer import CompressionType, Writer
             self.file = open(setup["path"], "wb")
             self.writer = Writer(self.file, compression=CompressionType.ZSTD)
-            self.writer.start(profile="", library="auv-heading-cosim orchestrator")
+            self.writer.start(profile="", library="orchestrator")
         self.flush_interval = float(setup["flush_interval"])
         self._last_flush = time.monotonic()
         self.log_channel = self._channel("/log", "json", "foxglove.Log", "jsonschema",

@@ -26,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from .. import provenance
 from ..errors import RunFailed
 from ..master.observers import Observable, Observer
 from ..status import Status
@@ -60,17 +61,6 @@ def sha256_file(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def tool_versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-    out = {"python": sys.version.split()[0]}
-    for pkg in ("auv-heading-cosim", "fmpy", "pythonfmu", "mcap", "numpy", "scipy", "piqp"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
 
 
 class McapLogger(Observer):
@@ -236,7 +226,7 @@ class McapLogger(Observer):
             "algorithm": run.algorithm, "order": ",".join(run.order),
             "start": repr(system.start), "stop": repr(system.stop), "step": repr(system.step),
             "overrides": json.dumps(system.overrides, sort_keys=True, default=str),
-            **{f"version.{k}": v for k, v in tool_versions().items()},
+            **{f"version.{k}": v for k, v in provenance.tool_versions().items()},
         })
         for name, view in run.components.items():
             md = view.model_description
