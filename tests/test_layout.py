@@ -76,3 +76,54 @@ def test_the_versions_a_run_records_come_from_the_builders_and_the_metadata():
         assert v[pkg] == version(pkg), pkg
     assert provenance.distribution() == "auv-heading-cosim" and v["auv-heading-cosim"] == version("auv-heading-cosim")
     assert set(provenance.tool_versions()) >= set(build_fmus.result_packages()) | {"fmpy", "mcap", "python"}
+
+
+# --- import circles ------------------------------------------------------------------------------
+def import_graph(root) -> dict:
+    """module -> the modules of the same tree it imports (at the top or in a function)."""
+    def modname(p):
+        parts = list(p.relative_to(root.parent).with_suffix('').parts)
+        return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+    mods = {modname(p): p for p in root.rglob('*.py')}
+    graph = {}
+    for m, p in mods.items():
+        pkg = m if p.name == '__init__.py' else m.rsplit('.', 1)[0]
+        deps = set()
+        for node in ast.walk(ast.parse(p.read_text())):
+            targets = []
+            if isinstance(node, ast.ImportFrom):
+                base = pkg.split('.')[:len(pkg.split('.')) - (node.level - 1)] if node.level else []
+                target = '.'.join(base + ([node.module] if node.module else [])) if node.level else (node.module or '')
+                for a in node.names:
+                    sub = f"{target}.{a.name}"
+                    targets.append(sub if sub in mods else target)
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            deps |= {t for t in targets if t in mods and t != m}
+        graph[m] = deps
+    return graph
+def import_cycles(graph) -> list:
+    """The strongly connected groups of more than one module (Tarjan)."""
+    index, low, stack, on, out, n = {}, {}, [], set(), [], [0]
+    def strong(v):
+        index[v] = low[v] = n[0]; n[0] += 1; stack.append(v); on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                strong(w); low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop(); on.discard(w); comp.append(w)
+                if w == v: break
+            if len(comp) > 1: out.append(sorted(comp))
+    for v in graph:
+        if v not in index: strong(v)
+    return out
+
+
+def test_no_package_has_modules_that_import_each_other():
+    """Imports in functions count too: a circle is a circle even when it is deferred."""
+    for tree in ("orchestrator", "components", "auv_study"):
+        assert import_cycles(import_graph(ROOT / tree)) == [], tree

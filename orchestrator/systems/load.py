@@ -165,7 +165,7 @@ def from_fmu(path: Path) -> System:
     """One FMU as a system of one component, as ``fmpy simulate`` runs it: the component is named
     by its modelIdentifier, its variables keep their own names, its inputs keep their start values
     (or those set), and the experiment is its DefaultExperiment. Without a stepSize the step is
-    fmpy's (``single_fmu_step``); without a stopTime it must be given."""
+    fmpy's (validate.single_fmu_step, once the stop time is known); without a stopTime it must be given."""
     from .validate import model_description
     problems = Problems(path)
     try:
@@ -183,14 +183,6 @@ def from_fmu(path: Path) -> System:
     name = md.coSimulation.modelIdentifier
     return System(path=path, name=md.modelName or name, components=[Component(name, path.resolve(), str(path))],
                   connections=[], start=start, stop=stop, step=step, single_fmu=True)
-
-
-def single_fmu_step(system: System) -> float:
-    """fmpy's step for a co-simulation FMU without a DefaultExperiment stepSize: simulate_fmu then
-    steps by its output interval, ``fmpy.util.auto_interval`` of the span (500 to 1000 steps of a
-    round size), so that ``run X.fmu`` equals ``simulate_fmu(X)``."""
-    from fmpy.util import auto_interval
-    return float(auto_interval(system.stop - system.start))
 
 
 def _number(value) -> float:

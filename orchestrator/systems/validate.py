@@ -86,6 +86,15 @@ def _model_description(path: str, mtime_ns: int, size: int):
     return md
 
 
+def single_fmu_step(system: System) -> float:
+    """fmpy's step for a co-simulation FMU without a DefaultExperiment stepSize: simulate_fmu then
+    steps by its output interval, ``fmpy.util.auto_interval`` of the span (500 to 1000 steps of a
+    round size), so that ``run X.fmu`` equals ``simulate_fmu(X)``. Here, not at loading: the
+    stop time may still be overridden until the system is checked."""
+    from fmpy.util import auto_interval
+    return float(auto_interval(system.stop - system.start))
+
+
 def variables(md) -> dict:
     return {v.name: v for v in md.modelVariables}
 
@@ -95,7 +104,6 @@ def check(system: System) -> tuple[System, Problems]:
     (``descriptions``, ``checked``) and the warnings. Errors raise ``InvalidSystem``."""
     problems = Problems(system.path)
     if system.single_fmu and math.isnan(system.step) and math.isfinite(system.stop) and system.stop > system.start:
-        from .load import single_fmu_step
         system = replace(system, step=single_fmu_step(system))
     _check_experiment(system, problems)
     mds = read_descriptions(system, problems)
