@@ -4,5 +4,4 @@ The plain-Python models (``plant``, ``smc``, ``pid``, ``allocation``, ``referenc
 FMI; ``fmus`` wraps each as an FMI 2.0 co-simulation slave for pythonfmu (see build_fmus.py).
 """
 
-# The FMUs this project builds, one per model (build_fmus.py builds them, fmus.py defines them).
-FMU_NAMES = ("Plant", "SMC", "Allocator", "RudderAllocator", "PID", "Reference")
+from .registry import NAMES as FMU_NAMES  # the FMUs this project builds (registry.py: the one list)

@@ -27,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import build_fmus  # noqa: E402
+from components import registry  # noqa: E402
 from orchestrator.cli import main as orchestrator  # noqa: E402
 from orchestrator.export import omsimulator as oms  # noqa: E402
 from orchestrator.export.interop import in_subprocess  # noqa: E402
@@ -74,9 +75,8 @@ def libcosim_alone(fmu: Path, tmp: Path, stop: float = 1.0, psi_expected=None):
     return f"{report['samples']} steps, matches the Jacobi run to {err:.1e} rad"
 
 
-# an input each FMU alone is driven by, the same in OMSimulator and fmpy
-OMS_INPUTS = {"Plant": {"delta_cmd": 0.1}, "SMC": {"psi_d": 0.5}, "Allocator": {"tau_c": 2.0},
-              "RudderAllocator": {"tau_c": 1.0}, "PID": {"psi_d": 0.5}, "Reference": {}}
+# an input each FMU alone is driven by, the same in OMSimulator and fmpy (components/registry.py)
+OMS_INPUTS = {f.name: f.alone for f in registry.FMUS}
 
 
 def omsimulator_api_alone(fmu: Path, tmp: Path):

@@ -13,18 +13,12 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 
+from components import registry
 from fmu_harness import ROOT, FmuUnderTest, fmu_path
 
 STEPS, H = 1000, 0.01
 # Per FMU: inputs held constant (as start values) and a parameter its FMU refuses at initialization.
-CASES = {
-    "Plant": ({"delta_cmd": 0.1, "u_bow_cmd": 0.5, "U_cmd": 0.6}, ("T_U", -1.0)),
-    "SMC": ({"psi_d": 0.5, "U": 0.4}, ("lambda", -1.0)),
-    "PID": ({"psi_d": 0.5, "U": 0.4}, ("Kp", -1.0)),
-    "Allocator": ({"tau_c": 3.0, "U": 0.5}, ("W", 0.0)),
-    "RudderAllocator": ({"tau_c": 1.0, "U": 0.8}, ("U_min", 0.0)),
-    "Reference": ({"heading_table_deg": "0 30; 4 -60", "use_reference_model": True}, ("wn", 0.0)),
-}
+CASES = {f.name: (f.exercise, f.refused) for f in registry.FMUS}
 AWKWARD = "a=b c%41#d'e\"f é"  # '=', a space, '%', '#', quotes, non-ASCII
 
 

@@ -79,7 +79,7 @@ def test_plant_runs_alone_in_simulate_fmu_with_structured_inputs():
     assert after["psi"][-1] > 0.0  # positive rudder gives positive yaw
 
 
-@pytest.mark.parametrize("name", ["SMC", "PID", "Allocator", "RudderAllocator", "Reference"])
+@pytest.mark.parametrize("name", [n for n in NAMES if n != "Plant"])  # (the plant's own test is above)
 def test_every_fmu_runs_alone_in_simulate_fmu(name):
     md = read_model_description(str(fmu_path(name)))
     names = [v.name for v in md.modelVariables if v.causality == "input"]

@@ -127,3 +127,37 @@ def test_no_package_has_modules_that_import_each_other():
     """Imports in functions count too: a circle is a circle even when it is deferred."""
     for tree in ("orchestrator", "components", "auv_study"):
         assert import_cycles(import_graph(ROOT / tree)) == [], tree
+
+
+# --- one registry of the FMUs --------------------------------------------------------------------
+def test_every_fmu_class_is_in_the_registry_and_every_entry_has_its_class():
+    import inspect
+    from components import fmus, registry
+    from components.fmu_base import AuvSlave
+    classes = {name for name, obj in vars(fmus).items() if inspect.isclass(obj) and issubclass(obj, AuvSlave)
+               and obj is not AuvSlave and not name.startswith("_")}
+    assert classes == set(registry.NAMES)
+    assert [c.__name__ for c in fmus.ALL_FMUS] == list(registry.NAMES)
+    for entry in registry.FMUS:  # every test input and refusal names a variable the FMU has
+        names = {v.name for v in getattr(fmus, entry.name).VARIABLES}
+        assert set(entry.alone) | set(entry.exercise) | {entry.refused[0]} <= names, entry.name
+
+
+def test_no_list_of_fmu_names_is_kept_by_hand_outside_the_registry():
+    """A literal tuple, list, set or dict with three or more of the FMUs' names is a copy of the
+    registry that a new FMU would be missing from (the registry's own file excepted)."""
+    from components import registry
+    names = set(registry.NAMES)
+    found = []
+    files = [p for tree in ("components", "orchestrator", "auv_study", "tests", "scripts", "benchmarks", "ssp")
+             for p in sorted((ROOT / tree).rglob("*.py"))] + [ROOT / "build_fmus.py"]
+    for path in files:
+        if path.name == "registry.py" and path.parent.name == "components":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            items = node.keys if isinstance(node, ast.Dict) else \
+                node.elts if isinstance(node, (ast.Tuple, ast.List, ast.Set)) else []
+            strings = {n.value for n in items if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+            if len(strings & names) >= 3:
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not found, found

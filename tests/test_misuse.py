@@ -13,6 +13,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from components import FMU_NAMES
+
 from fmu_harness import ROOT
 from orchestrator import campaigns
 from orchestrator.campaigns import expressions
@@ -339,7 +341,7 @@ def test_an_ssd_with_an_algorithm_that_is_none_is_refused_by_validate(tmp_path, 
 
 
 # --- the FMUs in a Python host (the C host's misuse is in tests/test_c_host.py) ---------------------
-@pytest.mark.parametrize("name", ["Plant", "SMC", "Allocator", "Reference"])
+@pytest.mark.parametrize("name", FMU_NAMES)
 def test_fmi2reset_gives_the_same_run_again_in_fmpy(name):
     """fmpy's parameter variation resets an instance between runs: the same run after fmi2Reset."""
     from fmpy import extract, read_model_description

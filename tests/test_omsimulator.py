@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import orchestrator
+from components import registry
 from fmu_harness import ROOT, fmu_path
 from orchestrator.cli import main
 from orchestrator.export import omsimulator as oms
@@ -19,8 +20,7 @@ from orchestrator.export import omsimulator as oms
 pytestmark = pytest.mark.skipif(bool(oms.available()), reason=f"OMSimulator: {oms.available()}")
 
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
-INPUTS = {"Plant": {"delta_cmd": 0.1}, "SMC": {"psi_d": 0.5}, "Allocator": {"tau_c": 2.0},
-          "RudderAllocator": {"tau_c": 1.0}, "PID": {"psi_d": 0.5}, "Reference": {}}
+INPUTS = {f.name: f.alone for f in registry.FMUS}
 DEG_TOLERANCE = 1e-9  # its CSV keeps 12 significant digits: about 1e-12 rad on a heading of 1 rad
 
 

@@ -102,7 +102,8 @@ def test_out_of_process_when_asked_in_a_c_host_misuse_refusals_and_results_as_in
     answers are the in-process ones, the refusals' words included (a NULL array, a wrong GUID,
     fmi2Reset, a parameter refused at initialization)."""
     from fmpy import extract
-    for name in ("Plant", "Allocator", "Reference"):
+    from components import registry
+    for name in registry.one_per_role():
         folder = Path(extract(str(fmu_path(name)), str(tmp_path / name)))
         inputs, (parameter, bad) = CASES[name]
         args = host_args(name, folder, inputs, real_outputs(name))

@@ -9,10 +9,11 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
+from components import registry
 from fmu_harness import FmuUnderTest, fmu_path
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="the native layer is linux64")
-NAMES = ("Plant", "Allocator", "SMC", "Reference", "PID", "RudderAllocator")
+NAMES = registry.NAMES
 
 
 def declared_starts(name):

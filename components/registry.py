@@ -1,0 +1,47 @@
+"""The FMUs this project builds: one entry each, the one place their names are written.
+
+Everything that runs "each FMU" reads this table: the builder (build_fmus.py), the FMU classes
+(fmus.ALL_FMUS), the interop matrix (scripts/interop_matrix.py) and the tests (compliance, value
+store, C host, OMSimulator); tests/test_layout.py fails if an FMU class is missing here or a
+hand-kept list of FMU names appears elsewhere. It imports nothing (pythonfmu and the models stay
+unloaded for a run that only asks a builder for its names).
+
+Per FMU:
+- ``alone``: Real inputs that make it do something when it runs by itself, which any FMI tool can
+  pass (OMSimulator passes no String);
+- ``exercise``: start values for hosts that take every type (the C host), a livelier case;
+- ``refused``: a parameter and a value its initialization refuses (fmi2Error, named).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Fmu:
+    name: str                                   # the FMU file's stem and the class in fmus.py
+    role: str                                   # what it is in the loop
+    alone: dict = field(default_factory=dict)
+    exercise: dict = field(default_factory=dict)
+    refused: tuple = ()
+
+
+FMUS = (
+    Fmu("Plant", "plant", alone={"delta_cmd": 0.1},
+        exercise={"delta_cmd": 0.1, "u_bow_cmd": 0.5, "U_cmd": 0.6}, refused=("T_U", -1.0)),
+    Fmu("SMC", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("lambda", -1.0)),
+    Fmu("Allocator", "allocator", alone={"tau_c": 2.0}, exercise={"tau_c": 3.0, "U": 0.5}, refused=("W", 0.0)),
+    Fmu("RudderAllocator", "allocator", alone={"tau_c": 1.0}, exercise={"tau_c": 1.0, "U": 0.8},
+        refused=("U_min", 0.0)),
+    Fmu("PID", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("Kp", -1.0)),
+    Fmu("Reference", "reference", alone={},
+        exercise={"heading_table_deg": "0 30; 4 -60", "use_reference_model": True}, refused=("wn", 0.0)),
+)
+BY_NAME = {f.name: f for f in FMUS}
+NAMES = tuple(BY_NAME)
+
+
+def one_per_role() -> tuple[str, ...]:
+    """The first FMU of each role (plant, controller, allocator, reference): a test too costly to
+    run for every FMU runs for these."""
+    return tuple({f.role: f.name for f in reversed(FMUS)}[role] for role in dict.fromkeys(f.role for f in FMUS))
