@@ -161,3 +161,60 @@ def test_no_list_of_fmu_names_is_kept_by_hand_outside_the_registry():
             if len(strings & names) >= 3:
                 found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert not found, found
+
+
+# --- every parameter declared reaches the model --------------------------------------------------
+def _model_state(model) -> str:
+    """Everything a plain model holds (its parameters and state), as text, to compare two builds."""
+    def walk(o, depth=0):
+        if depth > 6:
+            return repr(o)
+        if hasattr(o, "__dict__") and not isinstance(o, type):
+            return {k: walk(v, depth + 1) for k, v in sorted(vars(o).items()) if not callable(v)}
+        if isinstance(o, (list, tuple)):
+            return [walk(v, depth + 1) for v in o]
+        if isinstance(o, dict):
+            return {k: walk(v, depth + 1) for k, v in o.items()}
+        return repr(o)
+    return repr(walk(model))
+
+
+def _tables(points: int) -> dict:
+    """The Reference's numeric tables in use, 16 increasing points each (else they are ignored)."""
+    values = {"heading_points": points, "speed_points": points}
+    for prefix in ("heading", "speed"):
+        for k in range(1, points + 1):
+            values[f"{prefix}_time_{k}"] = 10.0 * k
+            values[f"{prefix}_value_{k}"] = 0.1 * k
+    return values
+
+
+def test_every_real_parameter_an_fmu_declares_reaches_its_model():
+    """A parameter in the variable table that make_model does not pass on is dropped silently.
+    For every FMU and Real parameter: the model built with that parameter nudged differs from the
+    model built with the defaults."""
+    from components import fmus, registry
+    from components.fmu_base import PARAMETER
+
+    def build(cls, **values):
+        slave = cls(instance_name="probe", resources="/tmp", visible=False, logger=None)
+        for name, value in ({**(_tables(16) if cls is fmus.Reference else {}), **values}).items():
+            setattr(slave, name, value)
+        return _model_state(slave.make_model())
+
+    for name in registry.NAMES:
+        cls = getattr(fmus, name)
+        reference = build(cls)
+        dropped = []
+        for v in cls.VARIABLES:
+            if v.causality != PARAMETER or not isinstance(v.start, float):
+                continue
+            start = getattr(cls(instance_name="probe", resources="/tmp", visible=False, logger=None), v.name)
+            if cls is fmus.Reference and v.name in _tables(16):
+                start = _tables(16)[v.name]
+            nudged = start * 1.01 + 1e-3 if start else 1e-3
+            if v.max is not None and nudged > v.max:
+                nudged = start * 0.99 - 1e-3
+            if build(cls, **{v.name: nudged}) == reference:
+                dropped.append(v.name)
+        assert not dropped, (name, dropped)
