@@ -25,13 +25,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from .physics import ParameterError, VehicleModel, require_positive, sat, ssa
-
-SWITCHING_FUNCTIONS = {
-    "sign": lambda x: (x > 0.0) - (x < 0.0),
-    "sat": lambda x: sat(x, 1.0),
-    "tanh": math.tanh,
-}
+from .physics import ParameterError, VehicleModel, require_positive, sat
+from .sliding import SWITCHING as SWITCHING_FUNCTIONS
+from .sliding import equivalent_control, sliding_variable, switching_control, tracking_errors
 GAIN_SCHEDULES = ("constant", "tau_max")
 OBSERVER_BANDWIDTH_MAX = 50.0  # rad/s: 1/(2 h) at the scenarios' 0.01 s step
 
@@ -100,13 +96,12 @@ class SlidingModeController:
     def compute(self, psi: float, r: float, U: float,
                 psi_d: float, psi_d_dot: float, psi_d_ddot: float, h: float = 0.0) -> SMCOutput:
         """The moment for the current measurement; then the observer (if any) advances by h."""
-        p, m = self.p, self.p.model
-        e = ssa(psi - psi_d)
-        e_dot = r - psi_d_dot
-        s = e_dot + p.lam * e
-        tau_eq = m.m33 * (psi_d_ddot - p.lam * e_dot) + m.d33(U, r) * r
+        p = self.p
+        e, e_dot = tracking_errors(psi, r, psi_d, psi_d_dot)
+        s = sliding_variable(e, e_dot, p.lam)
+        tau_eq = equivalent_control(p.model, p.lam, e_dot, psi_d_ddot, U, r)
         K = self.gain(U)
-        tau_sw = -K * self._switch(s / p.phi)
+        tau_sw = switching_control(K, self._switch, s, p.phi)
         tau_c, d_hat = tau_eq + tau_sw, 0.0
         if p.observer_bandwidth > 0.0:
             d_hat = self._observe(r, U, h, tau_c)
