@@ -95,7 +95,7 @@ def memory(path: Path, workers: int, out: Path) -> dict:
     from distributed import Client, LocalCluster
     from orchestrator import campaigns
     from orchestrator.campaigns.metrics import signals
-    from orchestrator.campaigns.runner import run_case
+    from orchestrator.campaigns.worker import run_case
     c = campaigns.load(path)
 
     def rss():

@@ -385,7 +385,7 @@ def cmd_campaign_rerun(args) -> int:
         print(f"error: no case {args.case!r} in {args.dir}: give its index (0..{len(c.cases) - 1}) or its hash",
               file=sys.stderr)
         return EXIT_INVALID
-    from .campaigns.runner import campaign_file_at
+    from .campaigns.store import campaign_file_at
     own = campaign_file_at(Path(args.dir), Path(args.output))
     if own is not None:
         print(f"error: -o {args.output}: is the campaign's own {own} in {args.dir}, which the rerun would replace; "

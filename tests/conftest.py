@@ -7,6 +7,27 @@ import build_fmus
 from fmu_harness import FMU_DIR, ROOT, FmuUnderTest, fmu_path, run_checked
 
 
+# What each test covers is in its file's docstring; two markers sort them by cost and by tool
+# (pyproject.toml registers them). slow: a file that builds a wheel, venvs of other Pythons,
+# self-contained FMUs, Dask clusters or the study's campaigns, or paces a run on the wall clock.
+# thirdparty: checked by a tool nobody here wrote (libcosim, OMSimulator, fmu-manipulation-toolbox,
+# the Foxglove client under node). The quick subset: python -m pytest -m "not slow" (README).
+SLOW_FILES = {"test_wheel.py", "test_out_of_process.py", "test_self_contained.py", "test_remote_workers.py",
+              "test_reproduce.py", "test_robustness.py", "test_campaigns.py", "test_live.py", "test_paper_claims.py",
+              "test_reliability.py", "test_bound.py", "test_interop.py", "test_c_host.py"}
+THIRD_PARTY_FILES = {"test_interop.py", "test_omsimulator.py"}
+THIRD_PARTY_TESTS = ("test_a_live_client_receives",)  # @foxglove/ws-protocol under node
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.path.name
+        if name in SLOW_FILES:
+            item.add_marker(pytest.mark.slow)
+        if name in THIRD_PARTY_FILES or item.name.startswith(THIRD_PARTY_TESTS):
+            item.add_marker(pytest.mark.thirdparty)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def built_fmus():
     build_fmus.build(FMU_DIR, quiet=True)

@@ -94,7 +94,7 @@ def test_a_worker_that_cannot_store_an_fmu_uses_the_temporary_folder_or_says_why
     monkeypatch.setattr(shipping.tempfile, "gettempdir", lambda: str(also_blocked))
     store.setup(_Worker(blocked))
     assert sha not in shipping.local_fmus and "Not a directory" in shipping.unstored[sha]
-    from orchestrator.campaigns.runner import _system
+    from orchestrator.campaigns.worker import _system
     from orchestrator.systems.model import Component, System
     system = System(path=tmp_path / "s.json", name="s", components=[Component(name="plant", fmu=tmp_path / "Plant.fmu",
                                                                               fmu_text="Plant.fmu", parameters={})],

@@ -170,10 +170,10 @@ def test_one_campaign_run_per_folder_at_a_time(tmp_path, capsys):
 
 
 def test_a_full_disk_ends_the_campaign_with_one_line_and_the_rows_before_it(tmp_path, monkeypatch):
-    from orchestrator.campaigns import runner
+    from orchestrator.campaigns import store
     path = write(tmp_path, campaign_doc(factors={"U": {"values": [0.3, 0.4, 0.5, 0.6]}}))
     out = tmp_path / "out"
-    monkeypatch.setattr(runner, "FLUSH_ROWS", 1)
+    monkeypatch.setattr(store, "FLUSH_ROWS", 1)
     real, calls = pd.DataFrame.to_parquet, []
 
     def full_after_two(self, where, *a, **k):

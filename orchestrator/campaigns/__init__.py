@@ -10,17 +10,20 @@ on Dask (docs/campaigns.md).
 - ``design``       factors and designs (grid, lhs, sobol, random), seeded
 - ``expressions``  the safe evaluator of ``set`` expressions
 - ``metrics``      the metrics of one case, from its in-memory recording
-- ``runner``       the Dask client and the worker task, Parquet rows, resume, faults
+- ``runner``       the Dask client: the cluster, the workers' check, the cases submitted, resume, faults
+- ``worker``       one case in a worker: the system made once per process, the run, its row
+- ``store``        the campaign's folder: its record, the Parquet rows, the logs, the lock
 - ``report``       ``status`` and ``report.md``
 """
 # Dask, pyarrow and SALib are the [campaigns] extra: the modules import without them (the core
 # uses design's limits and the metrics), and each entry point below names the extra if missing.
 from ..extras import campaigns as _require
 from .report import report as _report, status as _status
-from .runner import CampaignError, read_rows as _read_rows, run as _run
+from .runner import run as _run
+from .store import CampaignError, read_rows as _read_rows
 
 _SPEC = ("load", "Campaign", "Case")  # imported when first asked for: a worker, which runs cases
-# (runner.run_case) and reads no campaign file, is spared the schema checker's import (jsonschema)
+# (worker.run_case) and reads no campaign file, is spared the schema checker's import (jsonschema)
 
 
 def run(campaign, out_dir, **options) -> dict:

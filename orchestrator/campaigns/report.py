@@ -3,13 +3,12 @@
 percentiles, scatter plots and the worst cases for sampled designs)."""
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from .runner import CAMPAIGN_JSON, FIGURES, REPORT, STATUSES, read_record, read_rows
+from .store import CAMPAIGN_JSON, FIGURES, REPORT, STATUSES, read_record, read_rows
 
 
 def load_dir(out_dir: Path):

@@ -1,4 +1,5 @@
-"""Running a campaign on Dask: a LocalCluster by default, any Dask scheduler when given one.
+"""Running a campaign on Dask, the client's side: a LocalCluster by default, any Dask scheduler
+when given one. The campaign's folder is store.py's, a case in a worker worker.py's.
 
 The client makes every case (design.py), submits one task per case, and writes the rows as cases
 finish: every ``FLUSH_ROWS`` rows or ``FLUSH_SECONDS`` seconds a Parquet part goes to
@@ -15,7 +16,7 @@ every worker for the versions its results depend on (orchestrator/provenance.py:
 Python, fmpy and what the FMUs' builder names), and refuses a mismatch in one line naming the
 worker and both versions.
 
-In the worker (``run_case``) each case is one ``orchestrator.simulate`` of the system with the
+In the worker (worker.py, ``run_case``) each case is one ``orchestrator.simulate`` of the system with the
 case's parameters, recording only the signals the metrics read, no log unless asked; the checked
 system is kept per worker process, so a case costs its FMUs' instantiation and its steps.
 Faults are rows: an FMU error or a diverging state is ``fault`` with its reason; a run past the
@@ -25,228 +26,19 @@ retry the case on another worker, and after ``retries`` deaths the case is ``cra
 from __future__ import annotations
 
 import json
-import math
 import os
-import socket
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 from .. import provenance
 from . import metrics as metric_kinds
+from .store import (CAMPAIGN_JSON, LOGS, PARTS, RESULTS, STATUSES, SUPERSEDED, CampaignError, _all_rows, _land_log,
+                    _OutputLock, _Writer, fold, read_record)
+from .worker import run_case
 
-FLUSH_ROWS, FLUSH_SECONDS = 16, 2.0
-RESULTS, PARTS, CAMPAIGN_JSON, LOGS = "results.parquet", "parts", "campaign.json", "logs"
-SUPERSEDED = "superseded.parquet"
-REPORT, FIGURES = "report.md", "figures"
-OWN = (RESULTS, PARTS, CAMPAIGN_JSON, LOGS, SUPERSEDED, REPORT, FIGURES)  # what a campaign folder holds
-
-
-def campaign_file_at(out_dir: Path, path: Path) -> str | None:
-    """Which of the campaign folder's own files or folders ``path`` is or lies in, or None."""
-    try:
-        inside = Path(path).resolve().relative_to(Path(out_dir).resolve())
-    except (ValueError, OSError):
-        return None
-    return inside.parts[0] if inside.parts and inside.parts[0] in OWN else None
-STATUSES = ("ok", "fault", "timeout", "crashed")
 EXIT_WORKER_REIMPORT = 3  # a worker process that imported a script calling campaigns.run
-
-# --- in the worker ----------------------------------------------------------------------------------
-_systems: dict = {}
-
-
-def _system(payload: dict):
-    """The checked system of this campaign, made once per worker process from the payload's data,
-    its FMUs this worker's copies (FmuStore)."""
-    from dataclasses import replace
-    from ..api import check
-    from .shipping import local_fmus, unstored
-    key = (payload["system_key"], tuple(payload["experiment"]))
-    system = _systems.get(key)
-    if system is None:
-        start, stop, step, algorithm = payload["experiment"]
-        system = payload["system"]
-        components = []
-        for c in system.components:
-            sha = payload["fmus"][c.name]
-            if sha in unstored:
-                raise RuntimeError(f"this worker cannot store its copy of {c.fmu_text} (sha256 {sha[:12]}...): "
-                                   f"{unstored[sha]}; give the worker a writable local directory")
-            if sha not in local_fmus:
-                raise RuntimeError(f"this worker has no copy of {c.fmu_text} (sha256 {sha[:12]}...): the "
-                                   f"FmuStore plugin did not run here")
-            components.append(replace(c, fmu=local_fmus[sha]))
-        system = check(replace(system, components=components).with_experiment(stop=stop, step=step,
-                                                                                algorithm=algorithm))
-        _systems.clear()
-        _systems[key] = system
-    return system
-
-
-def run_case(payload: dict) -> dict:
-    """One case: simulate, compute the metrics, return its row."""
-    from ..api import TIMEOUT, simulate
-    from ..errors import InvalidSystem
-    from ..master.observers import Recorder
-
-    import tempfile
-    case = payload["case"]
-    wall0 = time.perf_counter()
-    row = {"status": "ok", "reason": ""}
-    log = None
-    name = f"{case['index']:06d}_{case['key']}.mcap"
-    scratch = tempfile.mkdtemp(prefix="orchestrator-case-") if payload["keep_logs"] != "none" else None
-    if payload["keep_logs"] == "all":
-        log = Path(scratch) / name
-    try:
-        system = _system(payload).with_parameters(case["parameters"])
-        # The metrics read every step, whatever output.output_interval keeps in the log.
-        every_step = Recorder(payload["signals"], every=1)
-        result = simulate(system, record=None, observers=[every_step], output=log, build=False,
-                          timeout=payload["timeout_s"], handle_signals=False)
-        if not result.completed:
-            row["status"] = "timeout" if result.reason.startswith(TIMEOUT) else "fault"
-            row["reason"] = result.reason
-            if payload["keep_logs"] == "failed":  # the same run again, with its log (runs are deterministic)
-                log = Path(scratch) / name
-                simulate(system, record=None, output=log, build=False, timeout=payload["timeout_s"],
-                         handle_signals=False)
-        row.update(metric_kinds.compute(result, payload["metrics"]))
-        row["steps"] = result.steps
-        row["loop_s"] = result.timings.get("loop", math.nan)
-    except InvalidSystem as err:
-        row.update(status="fault", reason="; ".join(err.problems.errors))
-    # the log goes back as bytes, for the client to write: the worker may share no folder with it
-    row["log"] = name if log is not None and log.exists() else ""
-    if row["log"]:
-        row["log_bytes"] = log.read_bytes()
-    if scratch is not None:
-        import shutil
-        shutil.rmtree(scratch, ignore_errors=True)
-    row["wall_s"] = time.perf_counter() - wall0
-    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
-    return row
-
-
-# --- in the client ---------------------------------------------------------------------------------
-class CampaignError(Exception):
-    """The campaign cannot start (exit 2): the message says why and what to do."""
-
-
-def _all_rows(out_dir: Path):
-    """Every row written so far (results.parquet and the parts), the last one of each case kept."""
-    import pandas as pd
-    files = []
-    if (out_dir / RESULTS).is_file():
-        files.append(out_dir / RESULTS)
-    files += sorted((out_dir / PARTS).glob("*.parquet")) if (out_dir / PARTS).is_dir() else []
-    frames = []
-    for f in files:
-        try:
-            frames.append(pd.read_parquet(f))
-        except Exception as err:  # ArrowInvalid, OSError: a truncated or foreign file
-            raise CampaignError(f"{f}: cannot read the rows ({type(err).__name__}: {str(err)[:120]}); move the "
-                                f"file away to run its cases again with --resume") from None
-    frames = [f for f in frames if len(f)]
-    if frames and any("case" not in f or "finished" not in f for f in frames):
-        raise CampaignError(f"{out_dir}: a Parquet file there holds no campaign rows (no 'case' column); "
-                            f"give a folder of its own as -o")
-    if not frames:
-        return pd.DataFrame()
-    rows = pd.concat(frames, ignore_index=True)
-    rows = rows.sort_values(["finished"], kind="stable").drop_duplicates("case", keep="last")
-    return rows.sort_values("index").reset_index(drop=True)
-
-
-def read_record(out_dir: Path) -> dict:
-    """DIR/campaign.json, the run's record; CampaignError naming the file if it is not one."""
-    path = Path(out_dir) / CAMPAIGN_JSON
-    try:
-        record = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:
-        raise CampaignError(f"{path}: cannot read the campaign record ({type(err).__name__}: {str(err)[:120]})") from None
-    if not isinstance(record, dict) or not isinstance(record.get("case_keys"), list) or "campaign" not in record:
-        raise CampaignError(f"{path}: not a campaign run's record (no case_keys): a campaign file, or a file of "
-                            f"another tool; give a folder of its own as -o")
-    return record
-
-
-def _current(out_dir: Path, rows):
-    """Which rows belong to the campaign's current cases (campaign.json's keys): a case whose file,
-    FMUs or parameters changed has a new key, and its earlier row is superseded."""
-    try:
-        keys = set(read_record(out_dir)["case_keys"])
-    except FileNotFoundError:
-        return np.ones(len(rows), dtype=bool)
-    return rows["case"].isin(keys).to_numpy() if len(rows) else np.ones(0, dtype=bool)
-
-
-def read_rows(out_dir: Path):
-    """The rows of the campaign's current cases, the last one of each (results.parquet and the parts)."""
-    rows = _all_rows(out_dir)
-    return rows[_current(out_dir, rows)].reset_index(drop=True) if len(rows) else rows
-
-
-class _Writer:
-    """Rows to Parquet parts, each written whole under a temporary name and then renamed."""
-
-    def __init__(self, out_dir: Path, run: int):
-        self.parts = out_dir / PARTS
-        self.parts.mkdir(parents=True, exist_ok=True)
-        self.run, self.sequence, self.pending, self.last = run, 0, [], time.monotonic()
-
-    def add(self, row: dict) -> None:
-        self.pending.append(row)
-        if len(self.pending) >= FLUSH_ROWS or time.monotonic() - self.last >= FLUSH_SECONDS:
-            self.flush()
-
-    def flush(self) -> None:
-        self.last = time.monotonic()
-        if not self.pending:
-            return
-        import pandas as pd
-        frame = pd.DataFrame(self.pending)
-        self.sequence += 1
-        final = self.parts / f"run{self.run:03d}-{self.sequence:06d}.parquet"
-        staged = final.with_suffix(".tmp")
-        try:
-            frame.to_parquet(staged, index=False)
-            os.replace(staged, final)
-        except OSError as err:  # a full disk, a folder gone: the rows written so far stay
-            try:
-                staged.unlink()
-            except OSError:
-                pass
-            raise CampaignError(f"{self.parts}: cannot write the rows ({err.strerror or err}); the rows written "
-                                f"before are kept: run again with --resume when it can be written") from None
-        self.pending = []
-
-
-def fold(out_dir: Path) -> int:
-    """Fold the parts into results.parquet (atomically) and remove them; rows of earlier versions of
-    changed cases go to superseded.parquet. Returns the current rows."""
-    import pandas as pd
-    rows = _all_rows(out_dir)
-    current = _current(out_dir, rows)
-    if len(rows) and not current.all():
-        old = out_dir / SUPERSEDED
-        stale = pd.concat([pd.read_parquet(old), rows[~current]] if old.is_file() else [rows[~current]],
-                          ignore_index=True).drop_duplicates("case", keep="last")
-        stale.to_parquet(out_dir / (SUPERSEDED + ".tmp"), index=False)
-        os.replace(out_dir / (SUPERSEDED + ".tmp"), old)
-    rows = rows[current]
-    if len(rows):
-        staged = out_dir / (RESULTS + ".tmp")
-        rows.to_parquet(staged, index=False)
-        os.replace(staged, out_dir / RESULTS)
-    for part in sorted((out_dir / PARTS).glob("*.parquet")) if (out_dir / PARTS).is_dir() else []:
-        part.unlink()
-    return len(rows)
 
 
 def _row_base(campaign, case, run: int) -> dict:
@@ -322,28 +114,6 @@ def _check_output(campaign, out_dir: Path, resume: bool) -> None:
         raise
     except (OSError, ValueError) as err:  # a path under a file, a name too long, /proc, read-only
         raise CampaignError(f"{shown}: cannot be the results folder ({err.strerror if isinstance(err, OSError) and err.strerror else err})") from None
-
-
-class _OutputLock:
-    """One campaign run per output folder at a time: an flock on DIR/.campaign.lock, removed at the end."""
-
-    def __init__(self, out_dir: Path):
-        self.path = out_dir / ".campaign.lock"
-
-    def __enter__(self):
-        from ..records.output import FileLock
-        try:
-            self.lock = FileLock(self.path)
-        except BlockingIOError:
-            raise CampaignError(f"{self.path.parent}: another campaign run is writing this folder; wait for it "
-                                f"or give another -o") from None
-        except OSError as err:
-            raise CampaignError(f"{self.path}: cannot lock the results folder ({err.strerror or err})") from None
-        return self
-
-    def __exit__(self, *exc):
-        self.lock.release()
-        return False
 
 
 def _local_cluster(workers, retries: int):
@@ -547,13 +317,3 @@ def _ship_fmus(client, system) -> dict[str, str]:
     return by_component
 
 
-def _land_log(row: dict, out_dir: Path) -> dict:
-    """A case's log, sent back as bytes, into the client's DIR/logs (its name in the row)."""
-    data = row.pop("log_bytes", None)
-    if data is not None and row.get("log"):
-        path = out_dir / LOGS / row["log"]
-        staged = path.with_name(f".{path.name}.tmp")
-        staged.write_bytes(data)
-        os.replace(staged, path)
-        row["log"] = str(path.resolve())
-    return row
