@@ -135,8 +135,10 @@ def cmd_run(args) -> int:
             print(f"warning: {line}", file=sys.stderr)
     out = system.output_path()
     try:
-        from .api import output_path
+        from .api import _live_address, output_path
         output_path(system, out)
+        if getattr(args, "live", None) is not None:
+            _live_address(system, args.live)  # refused before a word about the log it would replace
         if Path(out).is_file() and not args.quiet:
             print(f"replacing the log {out}", file=sys.stderr)
         replay = []
