@@ -133,7 +133,8 @@ def cmd_bound(args) -> int:
     print(f"bound: solving the optimal control problem (CasADi, IPOPT) for {args.step_deg:g} deg at "
           f"{args.speed:g} m/s ...", file=sys.stderr, flush=True)
     b = minimum_settling_time(math.radians(args.step_deg), args.speed, math.radians(args.band_deg),
-                              disturbance=args.disturbance, disturbance_time0=args.disturbance_t0)
+                              disturbance=args.disturbance, disturbance_time0=args.disturbance_t0,
+                              stop_on_target=args.stop_on_target)
     print(f"bound: {b.status} in {time.monotonic() - started:.1f} s", file=sys.stderr, flush=True)
     if b.status != "solved":
         print(f"failed: {b.status}", file=sys.stderr)
@@ -141,10 +142,12 @@ def cmd_bound(args) -> int:
     if args.json:
         print(json.dumps({"bound_s": b.time_s, "bang_bang_s": b.bang_bang_s, "step_deg": args.step_deg,
                           "speed": args.speed, "band_deg": args.band_deg, "hold_s": b.hold_s,
-                          "disturbance": args.disturbance}))
+                          "disturbance": args.disturbance, "stop_on_target": args.stop_on_target}))
     else:
         print(f"{args.step_deg:g} deg at {args.speed:g} m/s, band {args.band_deg:g} deg"
-              f"{' with the disturbance' if args.disturbance else ''}: the shortest settling time is "
+              f"{' with the disturbance' if args.disturbance else ''}"
+              f"{', stopping on the target (never past it, at rest on it)' if args.stop_on_target else ''}"
+              f": the shortest settling time is "
               f"{b.time_s:.3f} s (bang-bang without damping or actuator dynamics: {b.bang_bang_s:.3f} s; "
               f"the band held {b.hold_s:.2f} s after it)")
     return 0
@@ -201,6 +204,8 @@ def parser() -> argparse.ArgumentParser:
     bnd.add_argument("--band-deg", type=finite_float, default=1.0, help="the settling band, deg (default 1)")
     bnd.add_argument("--disturbance", action="store_true", help="with the plant's sinusoidal disturbance")
     bnd.add_argument("--disturbance-t0", type=finite_float, default=0.0, help="the time the step starts at (its phase)")
+    bnd.add_argument("--stop-on-target", action="store_true",
+                     help="the bound of a controller that stops on its target: never past it, at rest on it at the end")
     bnd.add_argument("--json", action="store_true", help="print the bound as JSON")
     bnd.set_defaults(func=cmd_bound)
 

@@ -16,6 +16,11 @@ components/plant.py). The band must hold over a horizon H after T; without distu
 must end H later at rest (r = 0) with zero actuator moment, so that it can stay in the band for
 ever; with the disturbance, H is one disturbance period. The band is checked at the nodes and
 half-way through each interval of the hold. |r| in d33 is smoothed as sqrt(r^2 + 1e-8).
+
+``stop_on_target`` is the bound of a controller that stops on its target (no overshoot, at rest
+on it): the same problem with the heading never past the target (at the nodes and half-way
+between them) and, at the end of the hold, on the target at rest. The band bound may enter the
+band while still moving and brake inside it; this one may not use the band's far half.
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ class Bound:
     hold_s: float                 # the horizon H over which the band is kept after time_s
     bang_bang_s: float            # 2 sqrt(m33 step / tau_max): no damping, instant actuators
     status: str
+    stop_on_target: bool = False  # the bound of a controller that never passes the target
     t: list = field(default_factory=list)
     psi: list = field(default_factory=list)
 
@@ -48,8 +54,10 @@ def require_optimiser() -> None:
 def minimum_settling_time(step_rad: float, speed: float, band_rad: float = math.radians(1.0),
                           vehicle: VehicleModel | None = None, plant: PlantParameters | None = None,
                           disturbance: bool = False, disturbance_time0: float = 0.0,
-                          intervals: int = 120, hold_intervals: int = 120, hold_s: float | None = None) -> Bound:
-    """The bound for a heading step of ``step_rad`` at constant ``speed`` (m/s)."""
+                          intervals: int = 120, hold_intervals: int = 120, hold_s: float | None = None,
+                          stop_on_target: bool = False) -> Bound:
+    """The bound for a heading step of ``step_rad`` at constant ``speed`` (m/s); ``stop_on_target``:
+    never past the target, at rest on it at the end of the hold."""
     require_optimiser()
     import casadi as ca
 
@@ -106,6 +114,14 @@ def minimum_settling_time(step_rad: float, speed: float, band_rad: float = math.
     if not disturbance:  # at rest at the end, with no moment: it can stay for ever
         opti.subject_to(X[1, -1] == 0)
         opti.subject_to(b_r * X[2, -1] + b_b * X[3, -1] == 0)
+    if stop_on_target:
+        for k in range(n1 + n2):
+            t = k * h1 if k < n1 else T + (k - n1) * h2
+            mid = rk4(X[:, k], W[:, k], t, (h1 if k < n1 else h2) / 2)
+            opti.subject_to(X[0, k + 1] <= step)
+            opti.subject_to(mid[0] <= step)
+        opti.subject_to(X[0, -1] == step)  # on the target, at rest, at the end of the hold
+        opti.subject_to(X[1, -1] == 0)
     opti.subject_to(opti.bounded(0.05, T, 1000.0))
 
     guess = max(1.2 * bb, 1.0) if math.isfinite(bb) else 30.0
@@ -125,4 +141,5 @@ def minimum_settling_time(step_rad: float, speed: float, band_rad: float = math.
     t_end = float(value(T))
     times = [k * t_end / n1 for k in range(n1)] + [t_end + k * hold_s / n2 for k in range(n2 + 1)]
     return Bound(time_s=t_end if status == "solved" else math.nan, step_rad=step, speed=speed, band_rad=band_rad,
-                 hold_s=hold_s, bang_bang_s=bb, status=status, t=times, psi=[float(x) for x in value(X[0, :]).ravel()])
+                 hold_s=hold_s, bang_bang_s=bb, status=status, stop_on_target=stop_on_target, t=times,
+                 psi=[float(x) for x in value(X[0, :]).ravel()])

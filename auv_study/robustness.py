@@ -503,9 +503,11 @@ def limits_section(env, out: Path) -> list[str]:
              f"(worst {path.max():.3f}) with its margins k_a = {chosen.authority_margin:g}, k_j = {chosen.jerk_margin:g}; "
              f"with none (k_a = k_j = 1) it would be {np.median(ideal):.3f} × (the rest: stopping on the target and the "
              f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. "
-             "A target of 1.05 × the bound is therefore out of reach of any controller that stops on its target "
-             "with margins; k_j above 0.6 was measured to overshoot the small steps (32 % on 10° at 1.6 m/s with "
-             "k_j = 0.8), k_a above 0.95 leaves the SMC nothing for the disturbance.", ""]
+             "Stopping on the target itself costs little: the bound of a turn that never passes its target and "
+             "ends at rest on it (`python -m auv_study bound --stop-on-target`) is 1.022 × the band bound for 90° at "
+             "0.4 m/s and 1.020 × at 0.8 m/s. Most of the gap is the uniform margins: k_j above 0.6 was measured to "
+             "overshoot the small steps (32 % on 10° at 1.6 m/s with k_j = 0.8), k_a above 0.95 leaves the SMC "
+             "nothing for the disturbance; margins chosen per manoeuvre are the way on.", ""]
     r = rows(out, "uncertainty", BEST)
     if r is not None and len(r) and "turn.band_held" in r:
         fail = failed(r)

@@ -54,3 +54,24 @@ def test_no_controller_settles_faster_than_the_bound():
     assert min(settled.values()) <= 1.10 * bound and settled["scenario3_best"] <= 1.10 * bound, settled
     # and the real actuators and damping cost time against the ideal bang-bang figure
     assert bound > 2 * math.sqrt(VehicleModel().m33 * STEP / VehicleModel().tau_max(0.4))
+
+
+def test_stopping_on_the_target_with_instant_actuators_and_no_damping_is_the_bang_bang_stop():
+    """Full moment, then full braking onto the target itself: the band is entered on the braking
+    arc at psi = step - band, T = 2 sqrt(step / a) - sqrt(2 band / a) with a = tau_max / m33."""
+    v = VehicleModel(N_ur=0.0, N_rr=0.0, delta_rate_max=1e3, u_bow_rate_max=1e3)
+    p = PlantParameters(vehicle=v, T_delta=1e-3, T_bow=1e-3)
+    a, n = v.tau_max(0.4) / v.m33, 200
+    band = math.radians(1.0)
+    b = minimum_settling_time(STEP, 0.4, band, vehicle=v, plant=p, intervals=n, stop_on_target=True)
+    expected = 2 * math.sqrt(STEP / a) - math.sqrt(2 * band / a)
+    assert b.status == "solved" and abs(b.time_s - expected) <= 1.5 * b.time_s / n, (b.time_s, expected)
+
+
+def test_stopping_on_the_target_costs_a_few_percent_of_the_band_bound_and_never_passes_it():
+    band = minimum_settling_time(STEP, 0.4)
+    stop = minimum_settling_time(STEP, 0.4, stop_on_target=True)
+    assert band.status == stop.status == "solved"
+    assert 1.0 < stop.time_s / band.time_s < 1.06, (stop.time_s, band.time_s)  # 1.022 measured
+    assert max(stop.psi) <= STEP + 1e-7 and abs(stop.psi[-1] - STEP) < 1e-7
+    assert max(band.psi) > STEP  # the band bound uses the band's far half: it passes the target
