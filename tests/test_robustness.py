@@ -95,7 +95,7 @@ def uncertainty(tmp_path_factory):
     factors = json.loads(robustness.campaign_file("uncertainty", "smc-ca").read_text())["factors"]
     factors["A_d"] = {"low": 0.0, "high": 1.0}
     out = {}
-    for c in ("smc-ca", "smc-ca-planned"):
+    for c in ("smc-ca", "smc-ca-planned", robustness.BEST):  # the recommended controller too
         campaign = small_campaign(tmp, "uncertainty", c, factors=factors,
                                   design={"type": "random", "samples": 6, "seed": 5})
         campaigns.run(campaign, tmp / c, workers=2, progress=False, announce=lambda *_: None)
@@ -104,7 +104,9 @@ def uncertainty(tmp_path_factory):
 
 
 def test_below_one_newton_metre_of_disturbance_no_controller_fails(uncertainty):
+    assert set(uncertainty) == {"smc-ca", "smc-ca-planned", robustness.BEST}
     for c, r in uncertainty.items():
+        assert len(r) == 6 and (r["status"] == "ok").all(), c
         assert not robustness.failed(r).any(), c
 
 
