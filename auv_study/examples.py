@@ -61,7 +61,7 @@ def write(dest: Path, fmu_dir: Path | None = None, force: bool = False) -> Writt
         texts[dest / CAMPAIGNS / path.name] = path.read_text()
     for path, text in texts.items():
         key = path.relative_to(dest).as_posix()
-        if not force and _edited(path, record.get(key)) and path.read_text(errors="replace") != text:
+        if not force and _changed_by_user(path, record.get(key), text):
             out.kept.append(path)
             continue
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -76,15 +76,16 @@ def _digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _edited(path: Path, written: str | None) -> bool:
-    """Whether ``path`` holds something this module did not write there last (a user's edit, or a
-    file it never wrote)."""
+def _changed_by_user(path: Path, written: str | None, text: str) -> bool:
+    """Whether ``path`` holds something other than ``text`` that this module did not write there
+    last (a user's edit, or a file it never wrote): read once."""
     if not path.exists():
         return False
     try:
-        return _digest(path.read_text()) != written
+        now = path.read_text()
     except (OSError, UnicodeDecodeError):
         return True
+    return now != text and _digest(now) != written
 
 
 def _read_record(dest: Path) -> dict:

@@ -36,8 +36,7 @@ class VehiclePose(Observer):
         self.plant, self.reference = plant, reference
         self.log = None
         self.north = self.east = 0.0
-        self.track: list[tuple[float, float, float, float]] = []  # (t, east, north, yaw)
-        self._poses: list = []  # the same as foxglove Poses
+        self._poses: list = []  # the track so far, as foxglove Poses (each made once)
 
     def signals(self):
         return {f"{self.plant}.psi", f"{self.plant}.U", f"{self.reference}.psi_d"}
@@ -81,7 +80,6 @@ class VehiclePose(Observer):
         if k % self._tf_every or self.log is None:
             return
         if k % self._track_every == 0:
-            self.track.append((t, self.east, self.north, _yaw_enu(psi)))
             from foxglove.messages import Pose, Vector3  # each pose made once: the track is sent again and again
             self._poses.append(Pose(position=Vector3(x=self.east, y=self.north, z=0.0),
                                     orientation=_quaternion(_yaw_enu(psi))))

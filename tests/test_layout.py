@@ -28,13 +28,18 @@ def test_no_module_of_the_master_imports_the_vehicle():
                 assert name.split(".")[0] not in VEHICLE_PACKAGES, f"{path.relative_to(ROOT)} imports {name}"
 
 
+def docstring_ids(tree) -> set[int]:
+    """The ids of a module's docstring constants: what a string-constant check leaves out."""
+    return {id(n.body[0].value) for n in ast.walk(tree)
+            if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))
+            and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+
+
 def test_no_code_of_the_master_names_the_vehicle_s_signals():
     """String constants and names only (docstrings and comments may give examples)."""
     for path in master_modules():
         tree = ast.parse(path.read_text())
-        docstrings = {id(n.body[0].value) for n in ast.walk(tree)
-                      if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))
-                      and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+        docstrings = docstring_ids(tree)
         for node in ast.walk(tree):
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
                 # The project's own distribution name and format identifiers are not the vehicle.
@@ -57,9 +62,7 @@ FORMAT_IDENTIFIERS = ("https://github.com/auv-heading-cosim/ssp-annotations", "o
 def test_no_code_of_the_master_names_the_project_or_its_fmus_packages():
     for path in master_modules():
         tree = ast.parse(path.read_text())
-        docstrings = {id(n.body[0].value) for n in ast.walk(tree)
-                      if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))
-                      and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+        docstrings = docstring_ids(tree)
         for node in ast.walk(tree):
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings \
                     and node.value not in FORMAT_IDENTIFIERS:

@@ -33,6 +33,7 @@ import orjson
 
 HEADER = struct.Struct("<cI")
 DERIVED = struct.Struct("<Hq")  # a D frame's channel index and log time
+_STAMP = struct.Struct("<q")     # a V frame's step starts with its log time
 STEERING_SCHEMA = {
     "title": "orchestrator.Steering", "type": "object",
     "properties": {
@@ -161,10 +162,9 @@ class LogFile:
                     for channel_id, _, enc, reals, integers in logged:
                         add(channel_id, stamp, enc.encode(record[reals] + record[integers]), stamp)
                     count += 1
-            else:  # live alone, nobody subscribed: nothing to encode
-                for record in self.step.iter_unpack(payload):
-                    stamp = record[0]
-                    count += 1
+            elif payload:  # live alone, nobody subscribed: nothing to encode, only the time to tell
+                count = len(payload) // self.step.size
+                stamp = _STAMP.unpack_from(payload, (count - 1) * self.step.size)[0]
             if self.live is not None and stamp is not None:
                 self.live.time(stamp)
         else:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import struct
 import subprocess
 import sys
 import tempfile
@@ -30,14 +29,13 @@ from .. import provenance
 from ..errors import RunFailed
 from ..master.observers import Observable, Observer
 from ..status import Status
-from .logwriter import DERIVED, frame
+from .logwriter import _STAMP, DERIVED, frame
 from .output import LogTarget
 
 # FMI status -> Foxglove Log level (1 debug, 2 info, 3 warning, 4 error, 5 fatal)
 LOG_LEVELS = {Status.OK: 2, Status.WARNING: 3, Status.DISCARD: 3, Status.ERROR: 4, Status.FATAL: 5,
               Status.PENDING: 2}
 SEND_BYTES, SEND_SECONDS = 1 << 16, 0.25
-_STAMP = struct.Struct("<q")
 
 
 def _widen(pipe) -> None:
