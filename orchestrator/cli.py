@@ -104,8 +104,9 @@ def _paced(realtime: dict) -> str:
     """The summary's words on a paced run: asked, achieved, and the slowest window if it fell behind."""
     achieved = realtime["achieved"]
     text = f"; paced at {realtime['asked']:g}x, achieved {achieved:.3f}x" if achieved else ""
-    if not realtime["kept_up"] and realtime["slowest_window"] is not None:
-        text += f" (could not keep up: {realtime['slowest_window']:.3g}x over its slowest 2 s)"
+    if realtime["slowest_window"] is not None:
+        behind = "" if realtime["kept_up"] else "could not keep up: "
+        text += f" ({behind}{realtime['slowest_window']:.3g}x over its slowest 2 s)"
     return text
 
 
