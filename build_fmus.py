@@ -6,11 +6,12 @@
 In a checkout the FMUs go into its own ``fmus/``; installed from the wheel, into the user's cache
 (``$XDG_CACHE_HOME/auv-heading-cosim/fmus``, else ``~/.cache/...``), never into site-packages.
 
-Every FMU bundles the whole ``components`` package under a name made from a hash of its sources,
-``auv_components_<hash>`` (components/pythonfmu_workarounds.py says why, with the other
-workarounds pythonfmu 0.7 needs). A build is skipped when the FMU exists and its recorded source
-hash is current and it carries what is asked for (``--self-contained``: its own Python runtime,
-components/python_bundle.py) and the best binary this machine can give (the native layer, once it
+Every FMU bundles the files of ``components`` its module needs (components/fmukit/sources.py)
+under a name made from their hash, ``auv_components_<hash>`` (components/fmukit/workarounds.py says
+why, with the other workarounds pythonfmu 0.7 needs): one FMU, one hash, so that an edit of one law
+rebuilds only the FMUs that use it. A build is skipped when the FMU exists and its recorded hash is
+current and it carries what is asked for (``--self-contained``: its own Python runtime,
+components/fmukit/bundle.py) and the best binary this machine can give (the native layer, once it
 can be had). This module is also the orchestrator's FMU builder for these names
 (``names``, ``outdated``, ``build``; registered in pyproject.toml).
 """
@@ -18,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import fcntl
-import hashlib
 import json
 import os
 import shutil
@@ -26,14 +26,17 @@ import sys
 import tempfile
 from pathlib import Path
 
-from components import FMU_NAMES
-from components.pythonfmu_workarounds import (ENTRY_POINT, RUNTIME_FILE, add_bytecode, entry_module_name,
-                                              install_native_layer, native_layer, native_layer_available,
-                                              package_name)
+from components import FMU_NAMES, registry
+from components.fmukit.sources import files_digest, module_files
+from components.fmukit.workarounds import (ENTRY_POINT, RUNTIME_FILE, add_bytecode, entry_module_name,
+                                           install_native_layer, native_layer, native_layer_available,
+                                           package_name)
 
 HERE = Path(__file__).resolve().parent
 STAMP = ".build-stamp.json"
 PROJECT = "auv-heading-cosim"
+BUNDLE_PREFIX = "auv_components"  # the bundled package: auv_components_<hash of its files>
+MODEL_PACKAGES = ("numpy", "piqp")  # what the models import beyond the standard library
 
 
 def in_checkout() -> bool:
@@ -63,20 +66,23 @@ def components_dir() -> Path:
     return Path(components.__file__).resolve().parent
 
 
-def source_files(src: Path) -> list[Path]:
-    native = src / "native"
-    return sorted(src.glob("*.py")) + sorted([*native.glob("*.c"), *native.glob("*.h")])
+def native_dir(src: Path) -> Path:
+    return src / "fmukit" / "native"
 
 
-def source_digest(src: Path | None = None) -> str:
-    """Hash of the component sources and of the pythonfmu version that wraps them."""
+def fmu_files(name: str, src: Path | None = None) -> list[Path]:
+    """The Python files FMU ``name`` bundles: its module in components/fmus/ and what it imports."""
+    return module_files(src or components_dir(), f"fmus.{registry.BY_NAME[name].module_name}")
+
+
+def source_digest(name: str, src: Path | None = None) -> str:
+    """Hash of what FMU ``name`` is built from: its Python files, the native layer's sources (its
+    binary) and the pythonfmu version that wraps them."""
     import pythonfmu
 
     src = src or components_dir()
-    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    for path in source_files(src):
-        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    return h.hexdigest()
+    native = sorted([*native_dir(src).glob("*.c"), *native_dir(src).glob("*.h")])
+    return files_digest([*fmu_files(name, src), *native], src, f"pythonfmu {pythonfmu.__version__}")
 
 
 def _read_stamp(dest: Path) -> dict:
@@ -101,24 +107,23 @@ def outdated(dest: Path, names=FMU_NAMES, src: Path | None = None, self_containe
     """The FMUs in ``dest`` that are missing, were built from other sources, carry pythonfmu's
     binary where the native layer can now be had, or lack a runtime of their own when
     ``self_contained`` asks for one (a self-contained FMU serves where one is not asked for)."""
-    digest = source_digest(src)
     stamp = _read_stamp(dest)
     native = native_layer_available()
     return [n for n in names if not (dest / f"{n}.fmu").is_file()
-            or not _current(stamp.get(n), digest, self_contained, native)]
+            or not _current(stamp.get(n), source_digest(n, src), self_contained, native)]
 
 
 def build(dest: Path | None = None, names=FMU_NAMES, force: bool = False,
           src: Path | None = None, quiet: bool = False, self_contained: bool = False) -> list[Path]:
     """Build the named FMUs into ``dest`` (default: ``default_dest()``); return those (re)built.
-    ``self_contained``: each with its own Python runtime (components/python_bundle.py)."""
+    ``self_contained``: each with its own Python runtime (components/fmukit/bundle.py)."""
     dest = Path(dest) if dest is not None else default_dest()
     src = src or components_dir()
     unknown = [n for n in names if n not in FMU_NAMES]
     if unknown:
         raise SystemExit(f"build_fmus: unknown FMU {unknown}; valid names: {', '.join(FMU_NAMES)}")
     if self_contained:
-        from components.python_bundle import BundleError, shared_library
+        from components.fmukit.bundle import BundleError, shared_library
         try:
             shared_library()
         except BundleError as err:
@@ -145,30 +150,31 @@ def _build(dest: Path, names, force: bool, src: Path, quiet: bool, self_containe
     from pythonfmu import FmuBuilder
 
     todo = list(names) if force else outdated(dest, names, src, self_contained)
-    digest = source_digest(src)
-    pkg = package_name(digest)
     built = []
     with tempfile.TemporaryDirectory(prefix="auv_fmu_build_") as tmp:
         tmp = Path(tmp)
-        pkg_dir = tmp / pkg
-        pkg_dir.mkdir()
-        for path in source_files(src):
-            if path.suffix == ".py":
-                shutil.copy2(path, pkg_dir / path.name)
-        native = native_layer(src / "native", tmp, quiet) if todo else None
+        native = native_layer(native_dir(src), tmp, quiet) if todo else None
         for name in todo:
-            script = tmp / f"{entry_module_name(name, digest)}.py"
-            script.write_text(ENTRY_POINT.format(name=name, pkg=pkg))
+            digest = source_digest(name, src)
+            pkg = package_name(BUNDLE_PREFIX, digest)
+            pkg_dir = tmp / name / pkg
+            for path in fmu_files(name, src):
+                (pkg_dir / path.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(path, pkg_dir / path.relative_to(src))
+            (pkg_dir / "__init__.py").write_text(f'"""The files {name}.fmu runs, from components/."""\n')
+            script = tmp / name / f"{entry_module_name(name, digest)}.py"
+            module = f"fmus.{registry.BY_NAME[name].module_name}"
+            script.write_text(ENTRY_POINT.format(name=name, pkg=pkg, module=module))
             target = dest / f"{name}.fmu"
             staged = tmp / "out" / f"{name}.fmu"
             FmuBuilder.build_FMU(script, dest=staged, project_files=[pkg_dir])
             if native is not None:
-                install_native_layer(staged, name, *native)
+                install_native_layer(staged, name, *native, packages=MODEL_PACKAGES)
             add_bytecode(staged)
             note = ""
             if self_contained:
                 from fmpy import read_model_description
-                from components.python_bundle import BundleError, add_runtime
+                from components.fmukit.bundle import BundleError, add_runtime
                 try:
                     bundle = add_runtime(staged, name, read_model_description(str(staged)).guid, RUNTIME_FILE)
                 except BundleError as err:
@@ -209,7 +215,7 @@ def result_packages() -> tuple[str, ...]:
 def portable_parameters(name: str, parameters: dict) -> dict:
     """``name``'s parameters without Strings, for tools that pass none (the builder interface's
     optional hook, used by the SSP export): the Reference's tables as its numeric twins."""
-    from components.fmus import portable_reference_parameters
+    from components.fmus.reference import portable_reference_parameters
     return portable_reference_parameters(parameters) if name == "Reference" else dict(parameters)
 
 
@@ -246,7 +252,6 @@ def prepare_folder(dest: Path, copy_from: Path | None = None) -> list[str]:
 def _runtime_record(fmu: Path) -> tuple[dict[str, list[str]], str | None]:
     """The FMU's resources/python-runtime.txt as {key: [values]}, or why it cannot be read."""
     import zipfile
-    from components.pythonfmu_workarounds import RUNTIME_FILE
     try:
         with zipfile.ZipFile(fmu) as z:
             text = z.read(f"resources/{RUNTIME_FILE}").decode()
@@ -286,13 +291,13 @@ def check_runtime(fmu: Path) -> tuple[str, list[str]]:
 
 def check_python_host(fmu: Path, python: str) -> tuple[str, list[str]]:
     """How ``fmu`` runs in a Python host ``python``, found by running it there: a bare ctypes host
-    (components/native/py_host.py) instantiates it and takes 10 steps, once as it is and once
+    (components/fmukit/native/py_host.py) instantiates it and takes 10 steps, once as it is and once
     after importing numpy first, as fmpy does. (the FMU's own words for the way it ran, problems;
     no problems: it runs in both)."""
     import subprocess
     import tempfile
     from fmpy import extract, read_model_description
-    host = HERE / "components" / "native" / "py_host.py"
+    host = native_dir(components_dir()) / "py_host.py"
     try:
         md = read_model_description(str(fmu))
     except Exception as err:

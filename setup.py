@@ -4,8 +4,8 @@ user's machine").
 
 When the wheel is built, ``build_py`` compiles, for this platform and this Python:
 - the FMUs' native layer (the loader, the FMI-to-Python layer, the model process of out of
-  process) into components/native/prebuilt/linux64/, with a record of the sources and the Python
-  it was built from (components/pythonfmu_workarounds.py uses it only when both match);
+  process) into components/fmukit/native/prebuilt/linux64/, with a record of the sources and the Python
+  it was built from (components/fmukit/workarounds.py uses it only when both match);
 - the master's C stepping loop into orchestrator/master/prebuilt/, named by its source's hash.
 The wheel is then tagged for this Python and platform (cp311-cp311-linux_x86_64). Where no
 compiler is found at build time the wheel is built without them, and says so; an editable install
@@ -40,7 +40,7 @@ class BuildWithNativeLayer(build_py):
         if sysconfig.get_platform() != "linux-x86_64":
             print("setup.py: no native layer for this platform is built (linux-x86_64 only)", file=sys.stderr)
             return
-        native = _module(HERE / "components" / "pythonfmu_workarounds.py")
+        native = _module(HERE / "components" / "fmukit" / "workarounds.py")
         stepper = _module(HERE / "orchestrator" / "master" / "stepper_build.py")
         found = native._compiler_and_headers()
         if found is None:
@@ -48,13 +48,13 @@ class BuildWithNativeLayer(build_py):
                   "(its users then need a compiler)", file=sys.stderr)
             return
         built = Path(self.build_lib)
-        out = built / "components" / "native" / "prebuilt" / native.NATIVE_PLATFORM
+        out = built / "components" / "fmukit" / "native" / "prebuilt" / native.NATIVE_PLATFORM
         out.mkdir(parents=True, exist_ok=True)
-        native.compile_native_layer(HERE / "components" / "native", out, *found)
+        native.compile_native_layer(HERE / "components" / "fmukit" / "native", out, *found)
         (out / native.PREBUILT_RECORD).write_text(
-            f"{native.native_sources_digest(HERE / 'components' / 'native')}\n"
+            f"{native.native_sources_digest(HERE / 'components' / 'fmukit' / 'native')}\n"
             f"# the sources' hash and Python {sys.version_info.major}.{sys.version_info.minor}: "
-            f"components/pythonfmu_workarounds.py native_sources_digest\n")
+            f"components/fmukit/workarounds.py native_sources_digest\n")
         target = built / "orchestrator" / "master" / "prebuilt" / stepper.library_name()
         target.parent.mkdir(parents=True, exist_ok=True)
         if not stepper.compile_to(target):

@@ -12,7 +12,7 @@ shooting (RK4 on each interval):
 
 The actuators' rate v is the control: a first-order lag towards a saturated command, with its
 slew rate limited, can move at any rate inside those bounds and no other (physics of
-components/plant.py). The band must hold over a horizon H after T; without disturbance the path
+components/models/plant.py). The band must hold over a horizon H after T; without disturbance the path
 must end H later at rest (r = 0) with zero actuator moment, so that it can stay in the band for
 ever; with the disturbance, H is one disturbance period. The band is checked at the nodes and
 half-way through each interval of the hold. |r| in d33 is smoothed as sqrt(r^2 + 1e-8).
@@ -27,8 +27,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from components.physics import VehicleModel, bang_bang_time
-from components.plant import PlantParameters
+from components.models.physics import VehicleModel, bang_bang_time
+from components.models.plant import PlantParameters
 
 
 @dataclass

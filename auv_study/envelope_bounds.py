@@ -9,7 +9,7 @@ import csv
 import math
 from pathlib import Path
 
-from components.plant import PlantParameters
+from components.models.plant import PlantParameters
 
 FIELDS = ["U", "step_deg", "bound_s", "bang_bang_s", "status"]
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from components.physics import VehicleModel, ssa
-from components.plant import PlantParameters
+from components.models.physics import VehicleModel, ssa
+from components.models.plant import PlantParameters
 from orchestrator.analysis import (DEFAULT_HOLD_S, error_integrals, fraction, holds_band, integral, overshoot,
                                    ripple, rise_time, settling_time, total_variation)
 

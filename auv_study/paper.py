@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from components.physics import VehicleModel, bang_bang_time
+from components.models.physics import VehicleModel, bang_bang_time
 
 # Each scenario's metrics window (s): scenarios 1 and 2 the whole run, scenario 3 from the turn.
 WINDOWS = {"scenario1": (0.0, 80.0), "scenario2": (0.0, 80.0), "scenario3": (30.0, 80.0)}

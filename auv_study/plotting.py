@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.records.logs import metadata, read_channels
-from components.physics import ssa
+from components.models.physics import ssa
 
 from .metrics import controller_label, speed_change_time
 

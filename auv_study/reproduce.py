@@ -13,7 +13,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from components.physics import VehicleModel
+from components.models.physics import VehicleModel
 
 from . import paper
 from .metrics import Metrics, fmt, run_metrics, table

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from components.physics import VehicleModel
+from components.models.physics import VehicleModel
 
 from . import examples
 
@@ -176,7 +176,7 @@ def smc_guarantee(r, speeds=(0.4, 0.8), rate_max: float = 0.4):
     acceleration, tau_max(U) / m33, and r_max the turn's largest rate. K(U) = K_factor tau_max_hat(U).
     The worst of the scenario's two speeds is returned (> 1: the guarantee is violated).
     """
-    from components.smc import SMCParameters
+    from components.models.smc import SMCParameters
     nominal = VehicleModel()
     K_factor = SMCParameters().K_factor
     worst = np.zeros(len(r))
@@ -467,7 +467,7 @@ def authority(r, U: float):
 
 def path_band_entry(step_deg: float, U: float, params) -> float:
     """When the planned path (no closed loop) enters the 1° band of its target."""
-    from components.planner import plan
+    from components.models.planner import plan
     rows = plan(math.radians(step_deg), params, U)
     outside = [t for t, psi, _, _ in rows if abs(psi - math.radians(step_deg)) > math.radians(1.0)]
     return outside[-1] if outside else 0.0
@@ -476,7 +476,7 @@ def path_band_entry(step_deg: float, U: float, params) -> float:
 def best_planner():
     """The planner's parameters of the recommended controller, as its scenario file sets them."""
     import json
-    from components.planner import PlannerParameters
+    from components.models.planner import PlannerParameters
     doc = json.loads(nominal_system(BEST).read_text())
     ref = next(c for c in doc["components"] if c["name"] == "reference")["parameters"]
     return PlannerParameters(**{k: v for k, v in ref.items() if k in ("authority_margin", "jerk_margin")})
@@ -702,7 +702,7 @@ def uncertainty_section(out: Path, present, save, plt, figures: Path, stats: dic
         g = smc_guarantee(r)
         met = g <= 1.0
         turn = r["turn.settling_1deg_s"].to_numpy(dtype=float)
-        from components.smc import SMCParameters
+        from components.models.smc import SMCParameters
         smc = SMCParameters()
         layer_deg = math.degrees(smc.phi / smc.lam)
         lines += ["### The sliding-mode gain's guarantee", "",

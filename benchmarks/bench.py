@@ -137,10 +137,10 @@ def variant_libcosim(stop: float, ssp: Path) -> dict:
 
 def variant_models(stop: float, qp_times: list | None = None) -> dict:
     """The same loop over the plain models: what Python spends on the physics and control."""
-    from components.allocation import QPAllocator
-    from components.plant import PlantParameters, YawPlant
-    from components.reference import ReferenceGenerator, ReferenceParameters
-    from components.smc import SlidingModeController
+    from components.models.allocation import QPAllocator
+    from components.models.plant import PlantParameters, YawPlant
+    from components.models.reference import ReferenceGenerator, ReferenceParameters
+    from components.models.smc import SlidingModeController
     ref = ReferenceGenerator(ReferenceParameters(heading_table_deg="0 30; 30 -60"))
     plant = YawPlant(PlantParameters())
     smc, alloc = SlidingModeController(), QPAllocator()

@@ -65,7 +65,7 @@ def fmi_layer() -> list[tuple[str, float, float, float]]:
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    import components.fmus as models
+    from components.registry import fmu_class
     from orchestrator.master.slave import unpacked
     rows = []
     for component, name in NAMES.items():
@@ -83,7 +83,7 @@ def fmi_layer() -> list[tuple[str, float, float, float]]:
         through_fmi = _best(raw["fmi2DoStep"], c, 0.0, 0.01, 1)
         fmu.terminate()
         fmu.freeInstance()
-        slave = getattr(models, name)(instance_name=component, resources=str(ROOT), visible=False)
+        slave = fmu_class(name)(instance_name=component, resources=str(ROOT), visible=False)
         slave.fmi_value_layout()  # as the native layer does: the step then returns its values
         slave.enter_initialization_mode()
         slave.exit_initialization_mode()

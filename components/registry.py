@@ -1,12 +1,14 @@
 """The FMUs this project builds: one entry each, the one place their names are written.
 
 Everything that runs "each FMU" reads this table: the builder (build_fmus.py), the FMU classes
-(fmus.ALL_FMUS), the interop matrix (scripts/interop_matrix.py) and the tests (compliance, value
+(``fmu_class``: the class of that name in ``components/fmus/<module>.py``), the interop matrix (scripts/interop_matrix.py) and the tests (compliance, value
 store, C host, OMSimulator); tests/test_layout.py fails if an FMU class is missing here or a
 hand-kept list of FMU names appears elsewhere. It imports nothing (pythonfmu and the models stay
 unloaded for a run that only asks a builder for its names).
 
 Per FMU:
+- ``module``: its module in components/fmus/ (default: the name in snake case, RudderAllocator ->
+  rudder_allocator); the FMU bundles that module and what it imports, no more;
 - ``alone``: Real inputs that make it do something when it runs by itself, which any FMI tool can
   pass (OMSimulator passes no String);
 - ``exercise``: start values for hosts that take every type (the C host), a livelier case;
@@ -14,16 +16,23 @@ Per FMU:
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
 class Fmu:
-    name: str                                   # the FMU file's stem and the class in fmus.py
+    name: str                                   # the FMU file's stem and its class's name
     role: str                                   # what it is in the loop
     alone: dict = field(default_factory=dict)
     exercise: dict = field(default_factory=dict)
     refused: tuple = ()
+    module: str = ""
+
+    @property
+    def module_name(self) -> str:
+        """Its module in components/fmus/."""
+        return self.module or re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", self.name).lower()
 
 
 FMUS = (
@@ -45,3 +54,10 @@ def one_per_role() -> tuple[str, ...]:
     """The first FMU of each role (plant, controller, allocator, reference): a test too costly to
     run for every FMU runs for these."""
     return tuple({f.role: f.name for f in reversed(FMUS)}[role] for role in dict.fromkeys(f.role for f in FMUS))
+
+
+def fmu_class(name: str):
+    """The FMU class ``name`` (imports its module, and so the model it wraps)."""
+    import importlib
+    module = importlib.import_module(f"{__package__}.fmus.{BY_NAME[name].module_name}")
+    return getattr(module, name)

@@ -1,7 +1,7 @@
 """How a child process that ran libcosim ends (export/interop.py).
 
 The FMUs of this project no longer need it: their native layer runs nothing at exit
-(components/pythonfmu_workarounds.py; scripts/host_soak.py counts the exits). libcosim's own
+(components/fmukit/workarounds.py; scripts/host_soak.py counts the exits). libcosim's own
 destructors, though, crashed at the end of a process that had run many executions (about 1 run
 in 12, docs/interop.md), after everything was written: its child processes leave with ``leave``,
 which flushes, removes the unpacked FMUs and exits without the interpreter's teardown.

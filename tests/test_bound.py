@@ -9,8 +9,8 @@ import orchestrator
 from auv_study.bound import minimum_settling_time
 from auv_study.metrics import result_metrics
 from auv_study.paper import WINDOWS
-from components.physics import VehicleModel
-from components.plant import PlantParameters
+from components.models.physics import VehicleModel
+from components.models.plant import PlantParameters
 from fmu_harness import ROOT
 
 STEP = math.radians(90.0)

@@ -7,7 +7,7 @@ import json
 import zipfile
 
 import build_fmus
-from components import pythonfmu_workarounds as native
+from components.fmukit import workarounds as native
 
 
 def test_without_a_native_layer_it_says_so_once_and_builds_again_once_one_can_be_had(tmp_path, monkeypatch, capsys):

@@ -118,7 +118,7 @@ def test_refusing_and_succeeding_runs_of_the_orchestrator_from_an_awkward_tempor
     assert "'switching' = 'cubic'" in refused.stderr
 
 
-PY_HOST = ROOT / "components" / "native" / "py_host.py"
+PY_HOST = ROOT / "components" / "fmukit" / "native" / "py_host.py"
 
 
 def other_minor_python():

@@ -48,7 +48,7 @@ BAD_PARAMETERS = [
     ("Reference", {"heading_table_deg": "0 30; 10"}, "heading_table_deg", "pairs"),
     ("Reference", {"use_reference_model": True, "reference_model": "fastest"}, "reference_model", "'planned'"),
     ("Reference", {"use_reference_model": True, "reference_model": "planned", "authority_margin": 1.5},
-     "authority_margin", "in (0, 1]"),
+     "authority_margin", "in [0.001, 1]"),
     ("Reference", {"heading_table_deg": ""}, "heading_table_deg", "at least one"),
     ("Reference", {"heading_table_deg": "5 30; 5 40"}, "heading_table_deg", "increasing"),
     ("Reference", {"heading_table_deg": "0 nan"}, "heading_table_deg", "finite"),

@@ -134,15 +134,22 @@ def test_no_package_has_modules_that_import_each_other():
 
 # --- one registry of the FMUs --------------------------------------------------------------------
 def test_every_fmu_class_is_in_the_registry_and_every_entry_has_its_class():
+    """Every ModelSlave class in components/fmus/ (one per module) is a registry entry, and back."""
+    import importlib
     import inspect
-    from components import fmus, registry
-    from components.fmu_base import AuvSlave
-    classes = {name for name, obj in vars(fmus).items() if inspect.isclass(obj) and issubclass(obj, AuvSlave)
-               and obj is not AuvSlave and not name.startswith("_")}
-    assert classes == set(registry.NAMES)
-    assert [c.__name__ for c in fmus.ALL_FMUS] == list(registry.NAMES)
-    for entry in registry.FMUS:  # every test input and refusal names a variable the FMU has
-        names = {v.name for v in getattr(fmus, entry.name).VARIABLES}
+    from components import registry
+    from components.fmukit.slave import ModelSlave
+    classes = {}
+    for path in sorted((ROOT / "components" / "fmus").glob("*.py")):
+        module = importlib.import_module(f"components.fmus.{path.stem}")
+        for name, obj in vars(module).items():
+            if inspect.isclass(obj) and issubclass(obj, ModelSlave) and obj.__module__ == module.__name__ \
+                    and not name.startswith("_") and obj.__dict__.get("VARIABLES"):
+                classes[name] = path.stem
+    assert set(classes) == set(registry.NAMES)
+    for entry in registry.FMUS:  # its module, and every test input and refusal names a variable it has
+        assert classes[entry.name] == entry.module_name, entry.name
+        names = {v.name for v in registry.fmu_class(entry.name).VARIABLES}
         assert set(entry.alone) | set(entry.exercise) | {entry.refused[0]} <= names, entry.name
 
 
@@ -196,24 +203,25 @@ def test_every_real_parameter_an_fmu_declares_reaches_its_model():
     """A parameter in the variable table that make_model does not pass on is dropped silently.
     For every FMU and Real parameter: the model built with that parameter nudged differs from the
     model built with the defaults."""
-    from components import fmus, registry
-    from components.fmu_base import PARAMETER
+    from components import registry
+    from components.fmukit.variables import PARAMETER
+    from components.fmus.reference import Reference
 
     def build(cls, **values):
         slave = cls(instance_name="probe", resources="/tmp", visible=False, logger=None)
-        for name, value in ({**(_tables(16) if cls is fmus.Reference else {}), **values}).items():
+        for name, value in ({**(_tables(16) if cls is Reference else {}), **values}).items():
             setattr(slave, name, value)
         return _model_state(slave.make_model())
 
     for name in registry.NAMES:
-        cls = getattr(fmus, name)
+        cls = registry.fmu_class(name)
         reference = build(cls)
         dropped = []
         for v in cls.VARIABLES:
             if v.causality != PARAMETER or not isinstance(v.start, float):
                 continue
             start = getattr(cls(instance_name="probe", resources="/tmp", visible=False, logger=None), v.name)
-            if cls is fmus.Reference and v.name in _tables(16):
+            if cls is Reference and v.name in _tables(16):
                 start = _tables(16)[v.name]
             nudged = start * 1.01 + 1e-3 if start else 1e-3
             if v.max is not None and nudged > v.max:
@@ -221,3 +229,40 @@ def test_every_real_parameter_an_fmu_declares_reaches_its_model():
             if build(cls, **{v.name: nudged}) == reference:
                 dropped.append(v.name)
         assert not dropped, (name, dropped)
+
+
+# --- the three parts of components/ --------------------------------------------------------------
+def _imports(path) -> set[str]:
+    """Every module a file imports, absolute, relative ones resolved against components/."""
+    package = list(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - (node.level - 1)] if node.level else []
+            out.add(".".join(base + ([node.module] if node.module else [])))
+    return out
+
+
+THIS_PROJECT = re.compile(r"\b(piqp|scipy|auv-heading-cosim|auv_heading_cosim|auv_components)")  # (it is built on pythonfmu)
+FMI_MODULES = ("pythonfmu", "fmpy", "ctypes", "components.fmukit", "components.fmus")
+
+
+def test_the_plain_models_import_no_fmi():
+    for path in sorted((ROOT / "components" / "models").glob("*.py")):
+        bad = {m for m in _imports(path) if m.startswith(FMI_MODULES)}
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+def test_the_fmu_toolkit_knows_no_vehicle():
+    """components/fmukit imports neither the models nor the FMU declarations, and names no vehicle."""
+    for path in sorted((ROOT / "components" / "fmukit").glob("*.py")):
+        bad = {m for m in _imports(path) if m.startswith(("components.models", "components.fmus", "components.registry"))}
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+        tree = ast.parse(path.read_text())
+        docstrings = docstring_ids(tree)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
+                assert not VEHICLE_WORDS.search(node.value) and not THIS_PROJECT.search(node.value), \
+                    f"{path.relative_to(ROOT)}: {node.value!r}"

@@ -63,8 +63,8 @@ def test_a_real_time_factor_that_is_not_a_positive_number_is_refused_by_name(bad
 def test_a_tunable_gain_set_between_steps_changes_the_law_from_the_next_step():
     """The SMC FMU with K_factor set to 0.7 after 50 steps against the plain controller retuned at
     the same step: equal outputs at every step (a fixed parameter stays refused in step mode)."""
-    from components.physics import VehicleModel
-    from components.smc import SlidingModeController, SMCParameters
+    from components.models.physics import VehicleModel
+    from components.models.smc import SlidingModeController, SMCParameters
     fmu = FmuUnderTest(fmu_path("SMC")).initialize()
     plain = SlidingModeController(SMCParameters(model=VehicleModel()))
     h = 0.01

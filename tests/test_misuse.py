@@ -374,7 +374,7 @@ def test_refusals_survive_the_trip_back_from_a_worker_process():
     """A worker's InvalidSystem or ParameterError reaches the caller whole (pickled by the process
     pool of reproduce and by Dask)."""
     import pickle
-    from components.physics import ParameterError
+    from components.models.physics import ParameterError
     from orchestrator.errors import Problems
     problems = Problems(Path("x.json"))
     problems.error("$.experiment.step", "bad")

@@ -1,4 +1,4 @@
-"""FMUs run out of process (components/native/fmi2_remote.c, fmu_server.c): in Python hosts of
+"""FMUs run out of process (components/fmukit/native/fmi2_remote.c, fmu_server.c): in Python hosts of
 another minor version (fmpy in fresh venvs of Python 3.10, 3.12 and 3.13, as pyenv has them here)
 and wherever FMU_OUT_OF_PROCESS=1 asks for it. The model's results must equal the in-process run of
 this interpreter bit for bit; a model process that is killed or hangs must be an fmi2Error with

@@ -72,8 +72,8 @@ def test_s3_settles_within_10_s_and_the_rudder_alone_takes_1_3_times_as_long(log
 def test_s3_with_the_reference_model_approaches_the_bang_bang_bound_without_chattering(logs):
     ca = run_metrics(logs["scenario3"], paper.WINDOWS["scenario3"])
     ref = run_metrics(logs["scenario3_refmodel"], paper.WINDOWS["scenario3"])
-    # the bang-bang time of the nominal model (components.physics), the paper's "about 6 s"
-    from components.physics import VehicleModel, bang_bang_time
+    # the bang-bang time of the nominal model (components.models.physics), the paper's "about 6 s"
+    from components.models.physics import VehicleModel, bang_bang_time
     v = VehicleModel()
     bound = bang_bang_time(v.m33, math.radians(90), v.tau_max(0.4))
     assert bound == pytest.approx(6.0, abs=0.05)

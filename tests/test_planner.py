@@ -1,4 +1,4 @@
-"""The planned reference (components/planner.py): against the bang-bang solution, against its own
+"""The planned reference (components/models/planner.py): against the bang-bang solution, against its own
 limits checked from the path alone, and through Reference.fmu."""
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from components.physics import VehicleModel
-from components.planner import PlannedPath, PlannerParameters, plan
+from components.models.physics import VehicleModel
+from components.models.planner import PlannedPath, PlannerParameters, plan
 from fmu_harness import FmuUnderTest, fmu_path
 
 STEP = math.radians(90.0)
@@ -80,7 +80,7 @@ def test_reference_fmu_follows_the_planned_turn_and_replans_when_the_target_move
 def run_governed(lag_rad: float, gain: float = 10.0, steps: int = 600, h: float = 0.01):
     """The planned reference with its governor, fed a measured heading that lags the path by a
     constant ``lag_rad``: the outputs and the open-loop path's own values at the path's clock."""
-    from components.reference import PlannedReference
+    from components.models.reference import PlannedReference
     params = PlannerParameters(governor_gain=gain)
     ref = PlannedReference(params, 0.0, 0.4)
     out = []
@@ -106,7 +106,7 @@ def test_the_governor_leaves_a_followed_path_alone_and_slows_it_by_the_lag():
     assert late[:, 1] == pytest.approx(c * late[:, 3], rel=1e-6)
     assert late[:, 2] == pytest.approx(c * c * late[:, 4], rel=1e-5, abs=1e-8)
     # the clock only slows within a turn: a lag that goes away leaves the rate where it was
-    from components.reference import PlannedReference
+    from components.models.reference import PlannedReference
     ref = PlannedReference(PlannerParameters(governor_gain=10.0), 0.0, 0.4)
     for k in range(600):
         on_path = ref.path.at(ref.clock)[0] if ref.path else 0.0
@@ -117,7 +117,7 @@ def test_the_governor_leaves_a_followed_path_alone_and_slows_it_by_the_lag():
 
 
 def test_without_a_measured_heading_or_gain_the_governed_reference_is_the_open_loop_one():
-    from components.reference import PlannedReference
+    from components.models.reference import PlannedReference
     a = PlannedReference(PlannerParameters(), 0.0, 0.4)
     b = PlannedReference(PlannerParameters(governor_gain=10.0), 0.0, 0.4)
     for k in range(800):

@@ -134,8 +134,8 @@ def test_internal_step_does_not_change_the_result_beyond_rk4_accuracy(plant):
 
 
 def test_the_plain_model_is_usable_without_fmi_and_the_fmu_adds_nothing(plant):
-    from components.physics import VehicleModel
-    from components.plant import PlantParameters, YawPlant
+    from components.models.physics import VehicleModel
+    from components.models.plant import PlantParameters, YawPlant
 
     # The FMU computes N_uud from rho, L and N'_delta (15.109); the table rounds it to 15.1.
     direct = YawPlant(PlantParameters(VehicleModel(N_uud=N_UUD)))  # A_d = 1, as in the FMU below
@@ -153,8 +153,8 @@ def test_the_fast_step_is_textbook_rk4_on_the_physics_functions_to_the_last_bit(
     """YawPlant.step writes RK4 and the derivative out on plain floats, for speed: it must give
     the same doubles as rk4_step over the derivative composed from physics.py's named functions."""
     import random
-    from components.physics import sat
-    from components.plant import PlantParameters, PlantState, YawPlant, actuator_rate, disturbance, rk4_step
+    from components.models.physics import sat
+    from components.models.plant import PlantParameters, PlantState, YawPlant, actuator_rate, disturbance, rk4_step
 
     random.seed(3)
     for trial in range(10):

@@ -102,7 +102,7 @@ def test_the_numeric_tables_give_the_text_tables_profile_bit_for_bit(reference):
     """heading_points/heading_time_k/heading_value_k (rad) and their speed twins, the Booleans for
     the text choices, as the SSP export writes them for tools that pass no String: the same outputs
     to the last bit as the text tables (scenario 2's steps, linear, planned)."""
-    from components.fmus import portable_reference_parameters
+    from components.fmus.reference import portable_reference_parameters
     for text in ({"heading_table_deg": "0 0; 5 10; 20 20; 35 10; 50 0; 65 -10", "speed_table": "0 0.4; 40 0.8"},
                  {"heading_table_deg": "0 0; 10 20; 20 20", "heading_interpolation": "linear",
                   "speed_table": "0 0.2; 10 1.2", "speed_interpolation": "linear"},

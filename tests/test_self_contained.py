@@ -198,7 +198,7 @@ def test_the_stamp_records_the_runtime_and_a_self_contained_fmu_serves_a_plain_r
 
 def test_the_build_refuses_an_interpreter_without_a_shared_library(monkeypatch):
     import sysconfig
-    from components import python_bundle
+    from components.fmukit import bundle as python_bundle
     real = sysconfig.get_config_var
     monkeypatch.setattr(sysconfig, "get_config_var",
                         lambda key: {"LDLIBRARY": "libpython3.11.a", "INSTSONAME": "libpython3.11.a"}.get(key, real(key)))

@@ -1,7 +1,8 @@
 """Which code each FMU runs when all are loaded in one process (pythonfmu shares same-named modules).
 
-The shared physics is one package bundled in every FMU under a name made from its source hash.
-These tests load FMUs together and ask each instance which package and folder it runs.
+Each FMU bundles the files of components/ its module imports, under a name made from their hash
+(one FMU, one hash). These tests load FMUs together and ask each instance which package and folder
+it runs, and edit one file to see which FMUs are built again.
 """
 from __future__ import annotations
 
@@ -66,21 +67,70 @@ def test_all_fmus_in_one_process_each_run_the_package_they_bundle():
 def _same_sources(folder: Path, package: str, unzipdir: str) -> bool:
     """A folder of another FMU is acceptable only if it holds byte-identical sources."""
     own = Path(unzipdir) / "resources" / package
-    return all((folder / p.name).read_bytes() == p.read_bytes() for p in own.glob("*.py"))
+    return all((folder / p.relative_to(own)).read_bytes() == p.read_bytes() for p in own.rglob("*.py"))
 
 
-def test_all_fmus_built_together_bundle_one_identical_package():
-    found = {bundled_package(fmu_path(n)) for n in build_fmus.FMU_NAMES}
-    assert len(found) == 1
-    (package, _), = found
-    assert package == build_fmus.package_name(build_fmus.source_digest())
+IMPORTED = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import importlib
+importlib.import_module("components.fmus." + sys.argv[2])
+print(json.dumps(sorted(m.__file__ for n, m in sys.modules.items() if n.startswith("components.")
+                        and getattr(m, "__file__", None))))
+"""
+
+
+def test_each_fmu_bundles_what_its_module_imports_under_the_hash_of_those_files():
+    """The files in each FMU are those Python loads when it imports the FMU's module in a fresh
+    interpreter (the independent measure of components/fmukit/sources.py's import walk)."""
+    import json
+    import subprocess
+    import sys
+    from components import registry
+    src = build_fmus.components_dir()
+    for entry in registry.FMUS:
+        with zipfile.ZipFile(fmu_path(entry.name)) as z:
+            files = {n.split("/", 2)[2] for n in z.namelist()
+                     if n.startswith("resources/auv_components_") and n.endswith(".py")}
+        run = subprocess.run([sys.executable, "-c", IMPORTED, str(ROOT), entry.module_name], capture_output=True,
+                             text=True, timeout=120, check=True)
+        loaded = {str(Path(f).resolve().relative_to(src)) for f in json.loads(run.stdout)}
+        # (the checkout's top __init__.py imports the registry; the bundle's own is empty)
+        assert files - {"__init__.py"} == loaded - {"__init__.py", "registry.py"}, entry.name
+        package, _ = bundled_package(fmu_path(entry.name))
+        assert package == build_fmus.package_name(build_fmus.BUNDLE_PREFIX, build_fmus.source_digest(entry.name))
+    plant = {n for n in zipfile.ZipFile(fmu_path("Plant")).namelist() if n.endswith(".py")}
+    assert not any(n.endswith(("/smc.py", "/allocation.py", "/registry.py")) for n in plant), plant
+
+
+def test_an_edit_of_one_law_makes_only_the_fmus_that_use_it_outdated(tmp_path):
+    src = tmp_path / "components"
+    shutil.copytree(build_fmus.components_dir(), src, ignore=shutil.ignore_patterns("__pycache__", "prebuilt"))
+    before = {n: build_fmus.source_digest(n, src) for n in build_fmus.FMU_NAMES}
+
+    def changed_after(edit: str) -> set[str]:
+        path = src / edit
+        path.write_text(path.read_text() + "\n# an edit\n")
+        now = {n: build_fmus.source_digest(n, src) for n in build_fmus.FMU_NAMES}
+        out = {n for n in now if now[n] != before[n]}
+        before.update(now)
+        return out
+
+    assert changed_after("models/smc.py") == {"SMC"}
+    assert changed_after("models/pid.py") == {"PID"}
+    assert changed_after("models/allocation.py") == {"Allocator", "RudderAllocator"}
+    assert changed_after("models/planner.py") == {"Reference"}
+    assert changed_after("fmus/allocators.py") == {"Allocator", "RudderAllocator"}
+    assert changed_after("registry.py") == set()  # a new entry rebuilds nothing already built
+    assert changed_after("models/physics.py") == set(build_fmus.FMU_NAMES)
+    assert changed_after("fmukit/native/fmi2_python.c") == set(build_fmus.FMU_NAMES)  # every FMU's binary
 
 
 def test_two_plants_built_from_different_sources_each_run_their_own_physics(tmp_path):
     # A variant of the components whose disturbance is a constant 5 N.m.
     src = tmp_path / "components"
     shutil.copytree(build_fmus.components_dir(), src, ignore=shutil.ignore_patterns("__pycache__"))
-    plant_py = src / "plant.py"
+    plant_py = src / "models" / "plant.py"
     text = plant_py.read_text()
     original = "    return p.A_d * math.sin(2.0 * math.pi * t / p.T_d + p.phase_d)\n"
     assert original in text

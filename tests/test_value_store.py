@@ -1,4 +1,4 @@
-"""The native layer's value store (components/native/fmi2_python.c, docs/interop.md): fmi2Get* and
+"""The native layer's value store (components/fmukit/native/fmi2_python.c, docs/interop.md): fmi2Get* and
 fmi2Set* served by C alone must behave as FMI 2.0 says, checked against the model description
 (the start values it declares) and against the FMI types, through fmpy's own calls."""
 from __future__ import annotations

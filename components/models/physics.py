@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .parameters import GE0, GT0, LE0, ParameterError, check_ranges, parameter
+
 
 def ssa(angle: float) -> float:
     """Smallest signed angle: wrap ``angle`` (rad) to [-pi, pi)."""
@@ -59,16 +61,17 @@ class VehicleModel:
     The plant uses the true values; each controller and allocator holds its own copy (the nominal
     model), which may differ from the plant's.
     """
-    m33: float = I_Z - N_RDOT    # kg.m2, 20 - (-30)
-    N_ur: float = -7.0           # kg.m, linear yaw damping N_ur U
-    N_rr: float = -49.0          # kg.m2, cross-flow drag N_rr |r|
-    N_uud: float = rudder_coefficient(RHO, HULL_LENGTH, NPRIME_DELTA)  # kg/rad, 15.109
-    b0: float = 14.0             # N.m, 20 N tunnel thruster at a 0.7 m arm
-    alpha: float = 4.0           # s2/m2, bow thruster decay with speed
-    delta_max: float = math.radians(30.0)       # rad
-    delta_rate_max: float = math.radians(60.0)  # rad/s
-    u_bow_max: float = 1.0       # 1
-    u_bow_rate_max: float = 2.0  # 1/s
+    m33: float = parameter(I_Z - N_RDOT, "kg.m2", "yaw inertia with added inertia, I_z - N_rdot", **GT0)  # 20 - (-30)
+    N_ur: float = parameter(-7.0, "kg.m", "linear yaw damping coefficient (N_ur U r)", **LE0)
+    N_rr: float = parameter(-49.0, "kg.m2", "quadratic (cross-flow) yaw damping coefficient (N_rr |r| r)", **LE0)
+    N_uud: float = parameter(rudder_coefficient(RHO, HULL_LENGTH, NPRIME_DELTA), "kg/rad",
+                             "rudder effectiveness b_rudder = N_uud U^2", **GE0)  # 15.109
+    b0: float = parameter(14.0, "N.m", "bow thruster moment at zero speed", **GE0)  # 20 N at a 0.7 m arm
+    alpha: float = parameter(4.0, "s2/m2", "bow thruster decay, b_bow = b0 exp(-alpha U^2)", **GE0)
+    delta_max: float = parameter(math.radians(30.0), "rad", "rudder amplitude limit", **GT0)
+    delta_rate_max: float = parameter(math.radians(60.0), "rad/s", "rudder rate limit", **GT0)
+    u_bow_max: float = parameter(1.0, "1", "bow thruster command limit", **GT0)
+    u_bow_rate_max: float = parameter(2.0, "1/s", "bow thruster command rate limit", **GT0)
 
     def b_rudder(self, U: float) -> float:
         return rudder_effectiveness(U, self.N_uud)
@@ -84,34 +87,12 @@ class VehicleModel:
         return self.b_rudder(U) * self.delta_max + self.b_bow(U) * self.u_bow_max
 
     def validate(self) -> None:
-        require_positive("m33", self.m33)
-        require_range("N_ur", self.N_ur, upper=0.0, valid="<= 0 (a damping coefficient)")
-        require_range("N_rr", self.N_rr, upper=0.0, valid="<= 0 (a damping coefficient)")
-        require_range("N_uud", self.N_uud, lower=0.0, valid=">= 0")
-        require_range("b0", self.b0, lower=0.0, valid=">= 0")
-        require_range("alpha", self.alpha, lower=0.0, valid=">= 0")
-        for name in ("delta_max", "delta_rate_max", "u_bow_max", "u_bow_rate_max"):
-            require_positive(name, getattr(self, name))
+        check_ranges(self)
 
 
 def bang_bang_time(m33: float, dpsi: float, tau_max: float) -> float:
     """Shortest time to turn by dpsi (rad) from rest to rest with |tau| <= tau_max, no damping."""
     return 2.0 * math.sqrt(m33 * abs(dpsi) / tau_max)
-
-
-class ParameterError(ValueError):
-    """A parameter outside its valid range; the message names it and the range."""
-
-    def __init__(self, name: str, value, valid: str):
-        super().__init__(f"parameter '{name}' = {value!r} is invalid: valid is {valid}")
-        self.name, self.value, self.valid = name, value, valid
-
-    def __reduce__(self):  # whole across processes (a worker's refusal reaches the caller)
-        return (ParameterError, (self.name, self.value, self.valid))
-
-    def renamed(self, name: str) -> "ParameterError":
-        """The same refusal under the name the FMU gives the parameter."""
-        return ParameterError(name, self.value, self.valid)
 
 
 def require_finite(name: str, value: float) -> None:

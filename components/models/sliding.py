@@ -1,6 +1,6 @@
 """The pieces every sliding-mode heading law is made of, each as the textbook writes it (Fossen
 2021, ch. 16; Slotine and Li, ch. 7), so that a new law is its own combination of these and copies
-nothing (components/smc.py is one):
+nothing (components/models/smc.py is one):
 
     e, e_dot = tracking_errors(psi, r, psi_d, psi_d_dot)     e = ssa(psi - psi_d), e_dot = r - psi_d_dot
     s        = sliding_variable(e, e_dot, lam)               s = e_dot + lambda e
@@ -43,3 +43,4 @@ def equivalent_control(model: VehicleModel, lam: float, e_dot: float, psi_d_ddot
 def switching_control(K: float, switch, s: float, phi: float) -> float:
     """-K switch(s / phi): drives s to the boundary layer |s| <= phi against |Delta| < K."""
     return -K * switch(s / phi)
+

@@ -1,146 +1,34 @@
-"""The thin FMI 2.0 layer over the plain models: variable tables, units, checks, status.
+"""The FMI 2.0 co-simulation slave of a plain Python model, on pythonfmu's Fmi2Slave.
 
-Each FMU class declares its variables once, in ``VARIABLES``; this module turns that table into
-pythonfmu variables and completes the modelDescription that pythonfmu leaves bare (units and
-``UnitDefinitions``, display units, min/max, output dependencies, initial unknowns, default
-experiment). Bad parameters are refused in ``exit_initialization_mode`` and non-finite inputs in
-``do_step``, each with a log message that names the variable and what would be valid; the
-outputs keep their last good values, so a host never reads NaN.
+A subclass declares its variables once, in ``VARIABLES`` (components/fmukit/variables.py); this
+module turns that table into pythonfmu variables and completes the modelDescription that pythonfmu
+leaves bare (units and ``UnitDefinitions``, display units, min/max, output dependencies, initial
+unknowns, default experiment). Bad parameters are refused in ``exit_initialization_mode`` (the
+model's ValueError, or a value outside the declared range) and non-finite inputs in ``do_step``,
+each with a log message that names the variable and what would be valid; the outputs keep their
+last good values, so a host never reads NaN. It knows no vehicle.
 """
 from __future__ import annotations
 
 import math
-import sys
-from math import isfinite
-from operator import itemgetter
 from collections import OrderedDict
 from dataclasses import dataclass
+from math import isfinite
 from pathlib import Path
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
-from pythonfmu import Boolean, DefaultExperiment, Integer, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
+from pythonfmu import Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from .physics import ParameterError, VehicleModel
-from .pythonfmu_workarounds import has_native_layer
+from .variables import (CALCULATED, INPUT, LOCAL, OUTPUT, PARAMETER, POSITIVE, UNITS, Var, range_text,
+                        values_of)
+from .workarounds import has_native_layer
 
-VERSION = "0.1.0"
-AUTHOR = "AUV heading co-simulation contributors"
-LICENSE = "MIT"
-
-DEG = 180.0 / math.pi
-# unit name -> (SI base-unit exponents, display units {name: factor})
-UNITS: dict[str, tuple[dict[str, int], dict[str, float]]] = {
-    "1": ({}, {}),
-    "s": ({"s": 1}, {}),
-    "1/s": ({"s": -1}, {}),
-    "m": ({"m": 1}, {}),
-    "m/s": ({"m": 1, "s": -1}, {}),
-    "rad": ({"rad": 1}, {"deg": DEG}),
-    "rad/s": ({"rad": 1, "s": -1}, {"deg/s": DEG}),
-    "rad/s2": ({"rad": 1, "s": -2}, {"deg/s2": DEG}),
-    "rad.s": ({"rad": 1, "s": 1}, {"deg.s": DEG}),
-    "1/rad": ({"rad": -1}, {"1/deg": 1.0 / DEG}),
-    "s2/m2": ({"s": 2, "m": -2}, {}),
-    "kg/m3": ({"kg": 1, "m": -3}, {}),
-    "kg.m": ({"kg": 1, "m": 1}, {}),
-    "kg.m2": ({"kg": 1, "m": 2}, {}),
-    "kg/rad": ({"kg": 1, "rad": -1}, {}),
-    "N.m": ({"kg": 1, "m": 2, "s": -2}, {}),
-    "N.m/rad": ({"kg": 1, "m": 2, "s": -2, "rad": -1}, {}),
-    "N.m/(rad.s)": ({"kg": 1, "m": 2, "s": -3, "rad": -1}, {}),
-    "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, {}),
-    "1/(N.m)2": ({"kg": -2, "m": -4, "s": 4}, {}),
-}
-
-PARAMETER, INPUT, OUTPUT, LOCAL, CALCULATED = "parameter", "input", "output", "local", "calculated"
 _CAUSALITY = {PARAMETER: Fmi2Causality.parameter, INPUT: Fmi2Causality.input,
               OUTPUT: Fmi2Causality.output, LOCAL: Fmi2Causality.local,
               CALCULATED: Fmi2Causality.calculatedParameter}
-
-
-@dataclass(frozen=True)
-class Var:
-    """One FMU variable: the single place its name, unit, meaning and range are written."""
-    name: str
-    causality: str
-    start: Any
-    unit: str | None = None
-    description: str = ""
-    min: float | None = None
-    max: float | None = None
-    # a parameter a host may set between steps (FMI variability "tunable"); the FMU class's
-    # retune() takes the new value at the next step
-    tunable: bool = False
-
-    @property
-    def kind(self) -> type:
-        return type(self.start)
-
-
-def param(name, start, unit=None, description="", **kw) -> Var:
-    return Var(name, PARAMETER, start, unit, description, **kw)
-
-
-def inp(name, start, unit=None, description="", **kw) -> Var:
-    return Var(name, INPUT, start, unit, description, **kw)
-
-
-def out(name, start, unit=None, description="", **kw) -> Var:
-    return Var(name, OUTPUT, start, unit, description, **kw)
-
-
-def local(name, start, unit=None, description="", **kw) -> Var:
-    return Var(name, LOCAL, start, unit, description, **kw)
-
-
-def calculated(name, start, unit=None, description="", **kw) -> Var:
-    return Var(name, CALCULATED, start, unit, description, **kw)
-
-
-ACTUATOR_LIMITS = ("delta_max", "delta_rate_max", "u_bow_max", "u_bow_rate_max")
-# FMI 2.0 min/max are inclusive: "> 0" is declared as min = the smallest positive double.
-POSITIVE = sys.float_info.min
-GT0, GE0, LE0 = {"min": POSITIVE}, {"min": 0.0}, {"max": 0.0}
-
-# unit, description, valid range (as VehicleModel.validate checks it)
-_NOMINAL_TEXT = {
-    "m33": ("kg.m2", "yaw inertia with added inertia, I_z - N_rdot", GT0),
-    "N_ur": ("kg.m", "linear yaw damping coefficient (N_ur U r)", LE0),
-    "N_rr": ("kg.m2", "quadratic yaw damping coefficient (N_rr |r| r)", LE0),
-    "N_uud": ("kg/rad", "rudder effectiveness b_rudder = N_uud U^2", GE0),
-    "b0": ("N.m", "bow thruster moment at zero speed", GE0),
-    "alpha": ("s2/m2", "bow thruster decay, b_bow = b0 exp(-alpha U^2)", GE0),
-    "delta_max": ("rad", "rudder amplitude limit", GT0),
-    "delta_rate_max": ("rad/s", "rudder rate limit", GT0),
-    "u_bow_max": ("1", "bow thruster command limit", GT0),
-    "u_bow_rate_max": ("1/s", "bow thruster command rate limit", GT0),
-}
-
-
-def nominal_name(field: str) -> str:
-    """FMU name of a nominal-model field: the limits keep their names, the rest get '_hat'."""
-    return field if field in ACTUATOR_LIMITS else field + "_hat"
-
-
-def nominal_model_variables(fields: tuple[str, ...]) -> tuple[Var, ...]:
-    """Parameters of a component's own nominal model; ``fields`` are VehicleModel fields."""
-    v = VehicleModel()
-    return tuple(param(nominal_name(f), float(getattr(v, f)), _NOMINAL_TEXT[f][0],
-                       f"Nominal model: {_NOMINAL_TEXT[f][1]}", **_NOMINAL_TEXT[f][2]) for f in fields)
-
-
-def nominal_model(slave, fields: tuple[str, ...]) -> VehicleModel:
-    """The component's own VehicleModel from the parameters nominal_model_variables declared; a
-    refusal names the parameter as the FMU calls it (m33_hat, not m33)."""
-    model = VehicleModel(**{f: getattr(slave, nominal_name(f)) for f in fields})
-    try:
-        model.validate()
-    except ParameterError as err:
-        raise err.renamed(nominal_name(err.name)) from None
-    return model
 
 
 class _UnitReal(Real):
@@ -187,25 +75,9 @@ def _fmi_variable(spec: Var):
     return {bool: Boolean, int: Integer, str: String}[spec.kind](spec.name, **kw)
 
 
-def _range_text(spec: Var) -> str:
-    low = "" if spec.min is None else f" >= {spec.min:g}" if spec.min != POSITIVE else " > 0"
-    high = "" if spec.max is None else f" <= {spec.max:g}"
-    return f",{low}{' and' if low and high else ''}{high}" if low or high else ""
-
-
-def values_of(names: tuple[str, ...]):
-    """A function of an instance's __dict__ giving the values of ``names`` as a tuple, in C
-    (operator.itemgetter; a list comprehension costs a Python frame at every step)."""
-    if not names:
-        return lambda d: ()
-    if len(names) == 1:
-        name = names[0]
-        return lambda d: (d[name],)
-    return itemgetter(*names)
-
-
 FMI2_OK, FMI2_ERROR = 0, 3
-CODE_ORIGIN = f"{__package__}:{Path(__file__).resolve().parent}"  # what an instance reports it runs
+# what an instance reports it runs: the bundled package (the FMU's copy, not another FMU's) and its folder
+CODE_ORIGIN = f"{__package__.partition('.')[0]}:{Path(__file__).resolve().parents[1]}"
 STATUS_VARIABLE = "fmi_status"  # value reference 0 in every FMU here; the status shim reads it
 
 
@@ -214,13 +86,13 @@ class FmuRefusal(RuntimeError):
 
 
 def _unbound(*args):
-    raise RuntimeError("an AuvSlave reads and writes its variables as attributes (AuvSlave.get_real and "
+    raise RuntimeError("a ModelSlave reads and writes its variables as attributes (ModelSlave.get_real and "
                        "the others); its pythonfmu variables carry no getter or setter")
 
 
 @dataclass(frozen=True)
 class _VariableTable:
-    """What every instance of one AuvSlave class shares: its pythonfmu variables (value reference
+    """What every instance of one ModelSlave class shares: its pythonfmu variables (value reference
     -> variable, made once per class), each variable's attribute per type, the start values, and
     the names the checks read. Per instance, pythonfmu's register_variable makes two closures a
     variable that hold the instance: 180 variables and a reference cycle each per case of a
@@ -292,7 +164,7 @@ def _variable_table(cls) -> _VariableTable:
     specs = cls.VARIABLES
     inputs = tuple(s.name for s in specs if s.causality == INPUT and s.kind is float)
     tunables = tuple(s.name for s in specs if s.causality == PARAMETER and s.tunable)
-    if tunables and cls.retune is AuvSlave.retune:
+    if tunables and cls.retune is ModelSlave.retune:
         raise TypeError(f"{cls.__name__}: tunable parameters {', '.join(tunables)} need a retune() method")
     real_results = tuple(s.name for s in specs if s.causality in (OUTPUT, LOCAL) and s.kind is float)
     layout = _value_layout(table)
@@ -309,14 +181,10 @@ def _variable_table(cls) -> _VariableTable:
         layout=layout, layout_results=layout_results, layout_result_values=values_of(layout_results))
 
 
-class AuvSlave(Fmi2Slave):
+class ModelSlave(Fmi2Slave):
     """Base of every FMU here: registers VARIABLES, checks parameters and inputs, logs refusals."""
 
     VARIABLES: ClassVar[tuple[Var, ...]] = ()
-    author = AUTHOR
-    license = LICENSE
-    version = VERSION
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=80.0, step_size=0.01)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -341,11 +209,11 @@ class AuvSlave(Fmi2Slave):
 
     def register_variable(self, var, nested: bool = True):
         raise TypeError(f"{type(self).__name__}: declare variable {var.name!r} in VARIABLES (the variables "
-                        f"of an AuvSlave are made once per class)")
+                        f"of a ModelSlave are made once per class)")
 
     # --- what each FMU provides -------------------------------------------------------------
     def make_model(self):
-        """Build the plain-Python model from the parameters; raise ParameterError if invalid."""
+        """Build the plain-Python model from the parameters; raise ValueError (a refusal: its message is logged) if invalid."""
         raise NotImplementedError
 
     def step(self, t: float, h: float) -> None:
@@ -354,7 +222,7 @@ class AuvSlave(Fmi2Slave):
 
     def retune(self, changed: dict[str, float]) -> None:
         """Give the model the tunable parameters in ``changed`` (FMU name -> new value, checked
-        finite and in range); raise ParameterError if the model refuses one."""
+        finite and in range); raise ValueError if the model refuses one."""
         raise NotImplementedError
 
     def publish(self, values: dict[str, float]) -> None:
@@ -376,7 +244,7 @@ class AuvSlave(Fmi2Slave):
                 return self.refuse(f"parameter '{name}' = {value!r} is invalid: valid is a finite number")
         try:
             self.model = self.make_model()
-        except ParameterError as err:
+        except ValueError as err:
             self.model = None
             return self.refuse(str(err))
         self._last_good = [getattr(self, n) for n in self._step_results]  # what a diverged step restores
@@ -394,11 +262,11 @@ class AuvSlave(Fmi2Slave):
             if not (isinstance(new, (int, float)) and isfinite(new)) or (spec.min is not None and new < spec.min) \
                     or (spec.max is not None and new > spec.max):
                 return self.refuse(f"tunable parameter '{name}' = {new!r} set before t = {current_time:g} s is "
-                                   f"invalid: valid is a finite number{_range_text(spec)}; the step was not taken")
+                                   f"invalid: valid is a finite number{range_text(spec)}; the step was not taken")
             changed[name] = float(new)
         try:
             self.retune(changed)
-        except ParameterError as err:
+        except ValueError as err:
             return self.refuse(f"{err} (set before t = {current_time:g} s); the step was not taken")
         self._tuned = now
         return True
@@ -452,7 +320,7 @@ class AuvSlave(Fmi2Slave):
 
     # --- values ---------------------------------------------------------------------------
     def fmi_value_layout(self) -> tuple[tuple, bytes, tuple, tuple, bytes]:
-        """For the native layer's value store (components/native/fmi2_python.c): per value
+        """For the native layer's value store (native/fmi2_python.c): per value
         reference its attribute and kind (b"R", b"I", b"B"; b"-" for a String, which stays a
         call), the value references a step may change (outputs and locals), the Real inputs
         a step needs finite (the layer tests them, and then calls step_values), and per value

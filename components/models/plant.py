@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .physics import (ParameterError, VehicleModel, clip, require_finite, require_positive,
-                      require_range, sat)
+from .parameters import GE0, GT0, check_ranges, parameter
+from .physics import ParameterError, VehicleModel, clip, sat
 
 
 RK4_STABLE_RATIO = 2.5  # h / T below RK4's real-axis stability limit of 2.785, with a margin
@@ -23,23 +23,17 @@ RK4_STABLE_RATIO = 2.5  # h / T below RK4's real-axis stability limit of 2.785, 
 @dataclass
 class PlantParameters:
     vehicle: VehicleModel = field(default_factory=VehicleModel)
-    T_delta: float = 0.1     # s, rudder servo lag
-    T_bow: float = 0.2       # s, bow thruster spin-up lag
-    T_U: float = 1.0         # s, surge speed lag behind U_cmd
-    A_d: float = 1.0         # N.m, disturbance amplitude
-    T_d: float = 8.0         # s, disturbance period
-    phase_d: float = 0.0     # rad, disturbance phase
-    h_max: float = 0.005     # s, largest internal RK4 step
+    T_delta: float = parameter(0.1, "s", "Rudder servo time constant", **GT0)
+    T_bow: float = parameter(0.2, "s", "Bow thruster time constant (spin-up lag)", **GT0)
+    T_U: float = parameter(1.0, "s", "Surge speed time constant (U follows U_cmd)", **GT0)
+    A_d: float = parameter(1.0, "N.m", "Disturbance amplitude: tau_dist = A_d sin(2 pi t / T_d + phase_d)", **GE0)
+    T_d: float = parameter(8.0, "s", "Disturbance period", **GT0)
+    phase_d: float = parameter(0.0, "rad", "Disturbance phase")
+    h_max: float = parameter(0.005, "s", "Largest internal RK4 step (the step is split evenly)", **GT0)
 
     def validate(self) -> None:
         self.vehicle.validate()
-        require_positive("T_delta", self.T_delta)
-        require_positive("T_bow", self.T_bow)
-        require_positive("T_U", self.T_U)
-        require_range("A_d", self.A_d, lower=0.0, valid=">= 0")
-        require_positive("T_d", self.T_d)
-        require_finite("phase_d", self.phase_d)
-        require_positive("h_max", self.h_max)
+        check_ranges(self)
         # RK4 is stable on a lag of time constant T while h/T < 2.78: refuse what would diverge.
         for name in ("T_delta", "T_bow", "T_U"):
             T = getattr(self, name)
@@ -50,11 +44,12 @@ class PlantParameters:
 
 @dataclass
 class PlantState:
-    psi: float = 0.0      # rad
-    r: float = 0.0        # rad/s
-    U: float = 0.4        # m/s
-    delta: float = 0.0    # rad
-    u_bow: float = 0.0    # 1
+    # declared as the initial state's parameters (psi0, ...)
+    psi: float = parameter(0.0, "rad", "Initial heading", name="psi0")
+    r: float = parameter(0.0, "rad/s", "Initial yaw rate", name="r0")
+    U: float = parameter(0.4, "m/s", "Initial surge speed", name="U0", **GE0)
+    delta: float = parameter(0.0, "rad", "Initial rudder angle", name="delta0")
+    u_bow: float = parameter(0.0, "1", "Initial bow thruster state", name="u_bow0")
 
     def as_tuple(self) -> tuple[float, float, float, float, float]:
         return (self.psi, self.r, self.U, self.delta, self.u_bow)
@@ -81,9 +76,7 @@ class YawPlant:
             raise ParameterError("delta0", x0.delta, f"within +-delta_max = +-{v.delta_max:g} rad")
         if abs(x0.u_bow) > v.u_bow_max:
             raise ParameterError("u_bow0", x0.u_bow, f"within +-u_bow_max = +-{v.u_bow_max:g}")
-        require_range("U0", x0.U, lower=0.0, valid=">= 0 m/s")
-        for name in ("psi0", "r0"):
-            require_finite(name, getattr(x0, name.rstrip("0")))
+        check_ranges(x0)
         self.x = list(x0.as_tuple())
         self.t = 0.0
         self._commands = (0.0, 0.0, x0.U)

@@ -13,7 +13,7 @@ so that the demanded manoeuvre stays within the vehicle's authority:
     psi_d''' = wn^3 (psi_r - psi_d) - (2 zeta + 1) wn^2 psi_d' - (2 zeta + 1) wn psi_d''
 
 The planned reference (``reference_model = "planned"``) follows instead the fastest turn the
-nominal model allows at the predicted speed, with margins (components/planner.py).
+nominal model allows at the predicted speed, with margins (components/models/planner.py).
 """
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ import bisect
 import math
 from dataclasses import dataclass
 
+from .parameters import GT0, check_ranges, parameter
 from .physics import ParameterError, require_positive, sat, ssa
 from .planner import PlannedPath, PlannerParameters, actuator_lag, plan
 
@@ -95,15 +96,15 @@ class Profile:
 
 @dataclass
 class ReferenceModelParameters:
-    wn: float = 1.0              # rad/s, natural frequency
-    zeta: float = 1.0            # 1, relative damping
-    rate_max: float = 0.3        # rad/s, desired yaw-rate limit
-    accel_max: float = 0.12      # rad/s2, desired yaw-acceleration limit
-    h_max: float = 0.001         # s, largest internal integration step
+    wn: float = parameter(1.0, "rad/s", "Reference model natural frequency", **GT0)
+    zeta: float = parameter(1.0, "1", "Reference model relative damping", **GT0)
+    rate_max: float = parameter(0.3, "rad/s", "Reference model yaw-rate limit", **GT0)
+    accel_max: float = parameter(0.12, "rad/s2", "Reference model yaw-acceleration limit", **GT0)
+    h_max: float = 0.001         # s, largest internal integration step (not an FMU parameter)
 
     def validate(self) -> None:
-        for name in ("wn", "zeta", "rate_max", "accel_max", "h_max"):
-            require_positive(name, getattr(self, name))
+        check_ranges(self)
+        require_positive("h_max", self.h_max)
 
 
 class ReferenceModel:
@@ -192,16 +193,20 @@ class PlannedReference:
 
 @dataclass
 class ReferenceParameters:
-    heading_table_deg: str = "0 30"
-    speed_table: str = "0 0.4; 40 0.8"
+    heading_table_deg: str = parameter("0 30", None, "Desired heading profile, 'time_s heading_deg; ...' with "
+                                                     "strictly increasing times")
+    speed_table: str = parameter("0 0.4; 40 0.8", None, "Commanded speed profile, 'time_s speed_m/s; ...'")
     # the same profiles as numbers, ((t s, value rad or m/s), ...), used instead of the tables when given
     heading_points: tuple[tuple[float, float], ...] = ()
     speed_points: tuple[tuple[float, float], ...] = ()
-    heading_interpolation: str = "previous"
-    speed_interpolation: str = "previous"
-    use_reference_model: bool = False
-    reference_model: str = "filter"
-    psi0: float = 0.0  # rad, where a reference model starts: the vehicle's initial heading
+    heading_interpolation: str = parameter("previous", None, "'previous' (steps) or 'linear'")
+    speed_interpolation: str = parameter("previous", None, "'previous' (steps) or 'linear'")
+    use_reference_model: bool = parameter(False, None, "Filter the heading through the reference model")
+    reference_model: str = parameter("filter", None, "'filter' or 'planned': the third-order filter, or the "
+                                                     "fastest turn of the nominal model at the predicted speed, "
+                                                     "planned at each new target (with the margins below)")
+    psi0: float = parameter(0.0, "rad", "Where a reference model starts: the vehicle's initial heading (the "
+                                        "plant's psi0)")
     model: ReferenceModelParameters | None = None
     planner: PlannerParameters | None = None
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from .parameters import GT0, check_ranges, parameter
 from .physics import ParameterError, VehicleModel, require_positive, sat
 from .sliding import SWITCHING as SWITCHING_FUNCTIONS
 from .sliding import equivalent_control, sliding_variable, switching_control, tracking_errors
@@ -34,25 +35,25 @@ OBSERVER_BANDWIDTH_MAX = 50.0  # rad/s: 1/(2 h) at the scenarios' 0.01 s step
 
 @dataclass
 class SMCParameters:
-    lam: float = 1.0                  # 1/s, sliding-surface slope lambda
-    K: float = 3.0                    # N.m, switching gain when gain_schedule = "constant"
-    K_factor: float = 1.4             # 1, K = K_factor * tau_max_hat(U) when gain_schedule = "tau_max"
-    gain_schedule: str = "tau_max"
-    phi: float = 0.1                  # rad/s, boundary-layer width
-    switching: str = "sat"
-    observer_bandwidth: float = 0.0   # rad/s, L of the disturbance observer; 0: none (the paper's law)
-    T_act_hat: float = 0.15           # s, nominal actuator lag of the observer's applied-moment estimate
+    lam: float = parameter(1.0, "1/s", "Sliding surface slope: s = e_dot + lambda e (tunable)", name="lambda",
+                           tunable=True, **GT0)
+    K: float = parameter(3.0, "N.m", "Switching gain when gain_schedule = 'constant' (> 0 then; tunable)",
+                         tunable=True)
+    K_factor: float = parameter(1.4, "1", "K = K_factor * tau_max_hat(U) when gain_schedule = 'tau_max' "
+                                          "(> 0 then; tunable)", tunable=True)
+    gain_schedule: str = parameter("tau_max", None, "'constant' (K) or 'tau_max' (K_factor * tau_max_hat(U))")
+    phi: float = parameter(0.1, "rad/s", "Boundary layer width (tunable)", tunable=True, **GT0)
+    switching: str = parameter("sat", None, "Switching function: 'sign', 'sat' or 'tanh'")
+    observer_bandwidth: float = parameter(
+        0.0, "rad/s", "Disturbance observer on the nominal model, d_hat_dot = L (d - d_hat), its estimate fed "
+                      "forward; 0: none (the paper's law)", min=0.0, max=OBSERVER_BANDWIDTH_MAX)
+    T_act_hat: float = parameter(0.15, "s", "Observer: nominal actuator lag of the expected moment", **GT0)
     model: VehicleModel = field(default_factory=VehicleModel)  # the controller's nominal model
 
     def validate(self) -> None:
-        require_positive("lambda", self.lam)
-        require_positive("phi", self.phi)
+        check_ranges(self)
         if self.switching not in SWITCHING_FUNCTIONS:
             raise ParameterError("switching", self.switching, f"one of {sorted(SWITCHING_FUNCTIONS)}")
-        if not (0.0 <= self.observer_bandwidth <= OBSERVER_BANDWIDTH_MAX):
-            raise ParameterError("observer_bandwidth", self.observer_bandwidth,
-                                 f"in [0, {OBSERVER_BANDWIDTH_MAX:g}] rad/s")
-        require_positive("T_act_hat", self.T_act_hat)
         if self.gain_schedule not in GAIN_SCHEDULES:
             raise ParameterError("gain_schedule", self.gain_schedule, f"one of {list(GAIN_SCHEDULES)}")
         if self.gain_schedule == "constant":

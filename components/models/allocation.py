@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .physics import ParameterError, VehicleModel, clip, require_positive, require_range, sat
+from .parameters import GT0, check_ranges, parameter
+from .physics import ParameterError, VehicleModel, clip, sat
 
 STATUS_SOLVED = 1  # piqp's PIQP_SOLVED; the rudder baseline reports it too (closed form)
 
@@ -26,16 +27,15 @@ np = None  # numpy, imported by the first QPAllocator
 
 @dataclass
 class AllocatorParameters:
-    W: float = 1000.0          # 1/(N.m)^2 ... weight of the moment error
-    Q_rudder: float = 1.0      # weight of the normalised rudder command
-    Q_bow: float = 1.0         # weight of the normalised bow command
+    # Beyond these ranges the QP is ill-conditioned (piqp stops at its iteration limit).
+    W: float = parameter(1000.0, "1/(N.m)2", "Weight of the moment error", min=1e-6, max=W_MAX)
+    Q_rudder: float = parameter(1.0, "1", "Weight of the normalised rudder command delta/delta_max",
+                                min=Q_MIN, max=1e6)
+    Q_bow: float = parameter(1.0, "1", "Weight of the normalised bow command u_bow/u_bow_max", min=Q_MIN, max=1e6)
     model: VehicleModel = field(default_factory=VehicleModel)  # the allocator's nominal B(U) and limits
 
     def validate(self) -> None:
-        # Beyond these ratios the QP is ill-conditioned (piqp stops at its iteration limit).
-        require_range("W", self.W, lower=1e-6, upper=W_MAX, valid=f"in [1e-06, {W_MAX:g}]")
-        require_range("Q_rudder", self.Q_rudder, lower=Q_MIN, upper=1e6, valid=f"in [{Q_MIN:g}, 1e+06]")
-        require_range("Q_bow", self.Q_bow, lower=Q_MIN, upper=1e6, valid=f"in [{Q_MIN:g}, 1e+06]")
+        check_ranges(self)
         self.model.validate()
 
 
@@ -66,7 +66,7 @@ class QPAllocator:
     def __init__(self, params: AllocatorParameters | None = None,
                  delta0: float = 0.0, u_bow0: float = 0.0):
         # numpy and piqp are imported by the QP allocator alone: the other FMUs run without them,
-        # and a self-contained FMU bundles only what it imports (components/python_bundle.py).
+        # and a self-contained FMU bundles only what it imports (components/fmukit/bundle.py).
         global np
         import numpy as np
         import piqp
@@ -124,11 +124,12 @@ class QPAllocator:
 @dataclass
 class RudderOnlyParameters:
     model: VehicleModel = field(default_factory=VehicleModel)
-    U_min: float = 0.05   # m/s, below this the rudder has no authority; avoid dividing by ~0
+    # below U_min the rudder has no authority: no dividing by ~0
+    U_min: float = parameter(0.05, "m/s", "Speed floor for dividing by b_rudder(U)", **GT0)
 
     def validate(self) -> None:
         self.model.validate()
-        require_positive("U_min", self.U_min)
+        check_ranges(self)
 
 
 class RudderOnlyAllocator:

@@ -16,29 +16,30 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass, field
 
-from .physics import VehicleModel, clip, require_positive, require_range
+from .parameters import GT0, check_ranges, parameter
+from .physics import VehicleModel, clip
 
 @dataclass
 class PlannerParameters:
-    authority_margin: float = 0.9  # 1, share of tau_max_hat(U) the path may demand
-    jerk_margin: float = 0.6       # 1, share of the actuators' moment slew rate
-    T_U_hat: float = 1.0           # s, nominal surge lag: the speed predicted from the command
-    T_delta_hat: float = 0.1       # s, nominal rudder lag
-    T_bow_hat: float = 0.2         # s, nominal bow thruster lag
-    governor_gain: float = 0.0     # 1/rad, the path's clock slows by this per rad the vehicle lags; 0: open loop
-    governor_deadband: float = 0.035  # rad, a lag below this leaves the clock at full speed (2 deg)
-    governor_rate_min: float = 0.2    # 1, the slowest the path's clock runs
-    governor_T: float = 0.3        # s, the clock rate's filter: smooth, so that its derivative stays small
+    authority_margin: float = parameter(0.9, "1", "planned: share of the authority tau_max_hat(U) the path "
+                                                  "demands", min=1e-3, max=1.0)
+    jerk_margin: float = parameter(0.6, "1", "planned: share of the actuators' moment slew rate the path demands",
+                                   min=1e-3, max=1.0)
+    T_U_hat: float = parameter(1.0, "s", "planned: nominal surge lag, predicting the speed from U_cmd", **GT0)
+    T_delta_hat: float = parameter(0.1, "s", "planned: nominal rudder lag (the feed-forward's lead)", **GT0)
+    T_bow_hat: float = parameter(0.2, "s", "planned: nominal bow thruster lag (the feed-forward's lead)", **GT0)
+    governor_gain: float = parameter(0.0, "1/rad", "planned: the path's clock slows by this per rad the measured "
+                                                   "heading lags behind the path (input psi must be connected); "
+                                                   "0: open loop", min=0.0, max=1e3)
+    governor_deadband: float = parameter(0.035, "rad", "planned: lag that leaves the clock at full speed (2 deg)",
+                                         min=0.0, max=3.2)
+    governor_rate_min: float = parameter(0.2, "1", "planned: the slowest clock rate", min=0.01, max=1.0)
+    # smooth, so that the clock rate's derivative stays small
+    governor_T: float = parameter(0.3, "s", "planned: time constant of the clock rate", **GT0)
     model: VehicleModel = field(default_factory=VehicleModel)  # the nominal model
 
     def validate(self) -> None:
-        for name in ("authority_margin", "jerk_margin"):
-            require_range(name, getattr(self, name), 1e-3, 1.0, "in (0, 1]")
-        for name in ("T_U_hat", "T_delta_hat", "T_bow_hat", "governor_T"):
-            require_positive(name, getattr(self, name))
-        require_range("governor_gain", self.governor_gain, 0.0, 1e3, "in [0, 1000] 1/rad")
-        require_range("governor_deadband", self.governor_deadband, 0.0, 3.2, "in [0, pi] rad")
-        require_range("governor_rate_min", self.governor_rate_min, 0.01, 1.0, "in [0.01, 1]")
+        check_ranges(self)
         self.model.validate()
 
 

@@ -10,19 +10,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from .physics import VehicleModel, clip, require_range, ssa
+from .parameters import GE0, check_ranges, parameter
+from .physics import VehicleModel, clip, ssa
 
 
 @dataclass
 class PIDParameters:
-    Kp: float = 20.0   # N.m/rad
-    Ki: float = 1.5    # N.m/(rad.s)
-    Kd: float = 8.0    # N.m.s/rad
+    Kp: float = parameter(20.0, "N.m/rad", "Proportional gain (tunable)", tunable=True, **GE0)
+    Ki: float = parameter(1.5, "N.m/(rad.s)", "Integral gain (tunable)", tunable=True, **GE0)
+    Kd: float = parameter(8.0, "N.m.s/rad", "Derivative gain (on e_dot = r - psi_d_dot; tunable)", tunable=True, **GE0)
     model: VehicleModel = field(default_factory=VehicleModel)  # nominal authority for anti-windup
 
     def validate(self) -> None:
-        for name in ("Kp", "Ki", "Kd"):
-            require_range(name, getattr(self, name), lower=0.0, valid=">= 0")
+        check_ranges(self)
         self.model.validate()
 
 
