@@ -43,6 +43,8 @@ FMUS = (
     Fmu("RudderAllocator", "allocator", alone={"tau_c": 1.0}, exercise={"tau_c": 1.0, "U": 0.8},
         refused=("U_min", 0.0)),
     Fmu("PID", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("Kp", -1.0)),
+    Fmu("IntegralSMC", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4},
+        refused=("lambda", -1.0)),
     Fmu("Reference", "reference", alone={},
         exercise={"heading_table_deg": "0 30; 4 -60", "use_reference_model": True}, refused=("wn", 0.0)),
 )

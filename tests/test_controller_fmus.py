@@ -202,3 +202,17 @@ def test_no_component_of_the_recommended_controller_is_told_the_plant_s_truth():
         doc = json.loads(path.read_text())
         told = [t for t in doc["set"] if not t.startswith("plant.") and t not in mission]
         assert not told, (path.name, told)
+
+
+def test_integral_smc_in_the_loop_holds_the_band_with_less_ripple_than_the_smc_behind_the_same_path():
+    """Scenario 3 behind the planned reference: the integral law settles into the band and keeps the
+    ripple under the disturbance smaller than the boundary-layer SMC's (its integral answers the slow
+    part of the 1 N.m sine, the SMC's boundary layer leaves phi d / (K lambda))."""
+    from fmu_harness import ROOT
+    from orchestrator import load, simulate
+    from auv_study.metrics import result_metrics
+    ssp = ROOT / "ssp"
+    integral = result_metrics(simulate(load(ssp / "scenario3_integral_smc.json"), output=None), window=(30.0, 80.0))
+    smc = result_metrics(simulate(load(ssp / "scenario3_planned.json"), output=None), window=(30.0, 80.0))
+    assert integral.band_held == 1.0 and integral.overshoot_pct < 2.0
+    assert integral.steady_p2p_deg < 0.8 * smc.steady_p2p_deg

@@ -22,7 +22,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu import Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from .variables import (CALCULATED, INPUT, LOCAL, OUTPUT, PARAMETER, POSITIVE, UNITS, Var, range_text,
+from .variables import (CALCULATED, INPUT, LOCAL, OUTPUT, PARAMETER, UNITS, Var, range_text,
                         values_of)
 from .workarounds import has_native_layer
 

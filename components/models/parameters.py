@@ -74,3 +74,14 @@ def check_ranges(params) -> None:
             raise ParameterError(outside_name(f), value, "a finite number")
         if (low is not None and value < low) or (high is not None and value > high):
             raise ParameterError(outside_name(f), value, valid_range(low, high))
+
+
+class Retunable:
+    """A model whose parameters ``self.p`` (a dataclass with ``validate``) a host may change between
+    steps, the tunable ones of its FMU; its state is kept."""
+
+    def retune(self, **changes) -> None:
+        """The new values from the next step on; ParameterError, and nothing changed, if invalid."""
+        params = dataclasses.replace(self.p, **changes)
+        params.validate()
+        self.p = params

@@ -8,9 +8,9 @@ also clamped so that its term alone never exceeds tau_max_hat(U).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
-from .parameters import GE0, check_ranges, parameter
+from .parameters import GE0, Retunable, check_ranges, parameter
 from .physics import VehicleModel, clip, ssa
 
 
@@ -38,18 +38,11 @@ class PIDOutput:
     windup_hold: bool
 
 
-class PIDController:
+class PIDController(Retunable):
     def __init__(self, params: PIDParameters | None = None):
         self.p = params or PIDParameters()
         self.p.validate()
         self.integral = 0.0  # rad.s
-
-    def retune(self, **changes) -> None:
-        """New values of some parameters (the tunable ones of its FMU) from the next step on; the
-        state is kept. ParameterError, and nothing changed, if they are invalid."""
-        params = replace(self.p, **changes)
-        params.validate()
-        self.p = params
 
     def compute(self, psi: float, r: float, U: float, psi_d: float, psi_d_dot: float,
                 h: float) -> PIDOutput:

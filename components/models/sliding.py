@@ -44,3 +44,17 @@ def switching_control(K: float, switch, s: float, phi: float) -> float:
     """-K switch(s / phi): drives s to the boundary layer |s| <= phi against |Delta| < K."""
     return -K * switch(s / phi)
 
+
+# --- integral sliding surfaces (Fossen 2021, eq. 16.479) ---------------------------------------
+def integral_sliding_variable(e: float, e_dot: float, e_int: float, lam: float) -> float:
+    """sigma = e_dot + 2 lambda e + lambda^2 int(e): on sigma = 0 the integral of the error obeys a
+    critically damped second-order law with both poles at -lambda, so no steady error remains."""
+    return e_dot + 2.0 * lam * e + lam * lam * e_int
+
+
+def virtual_reference(psi_d_dot: float, psi_d_ddot: float, e: float, e_dot: float, e_int: float,
+                      lam: float) -> tuple[float, float]:
+    """The virtual reference rate v_r = psi_d_dot - 2 lambda e - lambda^2 int(e) (so that sigma =
+    r - v_r) and its derivative v_r_dot = psi_d_ddot - 2 lambda e_dot - lambda^2 e."""
+    return (psi_d_dot - 2.0 * lam * e - lam * lam * e_int,
+            psi_d_ddot - 2.0 * lam * e_dot - lam * lam * e)

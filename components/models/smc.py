@@ -23,9 +23,9 @@ d faster than L is left to the boundary layer.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
-from .parameters import GT0, check_ranges, parameter
+from .parameters import GT0, Retunable, check_ranges, parameter
 from .physics import ParameterError, VehicleModel, require_positive, sat
 from .sliding import SWITCHING as SWITCHING_FUNCTIONS
 from .sliding import equivalent_control, sliding_variable, switching_control, tracking_errors
@@ -75,7 +75,7 @@ class SMCOutput:
     d_hat: float = 0.0   # the observer's disturbance estimate in use this step (N.m)
 
 
-class SlidingModeController:
+class SlidingModeController(Retunable):
     def __init__(self, params: SMCParameters | None = None):
         self.p = params or SMCParameters()
         self.p.validate()
@@ -86,13 +86,6 @@ class SlidingModeController:
     def gain(self, U: float) -> float:
         p = self.p
         return p.K if p.gain_schedule == "constant" else p.K_factor * p.model.tau_max(U)
-
-    def retune(self, **changes) -> None:
-        """New values of some parameters (the tunable ones of its FMU) from the next step on; the
-        state is kept. ParameterError, and nothing changed, if they are invalid."""
-        params = replace(self.p, **changes)
-        params.validate()
-        self.p = params
 
     def compute(self, psi: float, r: float, U: float,
                 psi_d: float, psi_d_dot: float, psi_d_ddot: float, h: float = 0.0) -> SMCOutput:
