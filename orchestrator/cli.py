@@ -397,7 +397,7 @@ def cmd_campaign_rerun(args) -> int:
     try:
         from .master.observers import Recorder
         every_step = Recorder(signals(c.metrics), every=1)  # the metrics as the campaign computed them
-        result = simulate(c.system.with_parameters(case.parameters), output=Path(args.output),
+        result = simulate(c.system_of(case).with_parameters(case.parameters), output=Path(args.output),
                           record=None, observers=[every_step], progress=True, handle_signals=True)
     except InvalidSystem as err:  # an output that is a folder, an input, a foreign file
         _print_problems(err.problems)

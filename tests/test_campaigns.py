@@ -338,3 +338,72 @@ def test_resume_after_the_file_changed_keeps_only_the_current_cases(tmp_path):
     rows = campaigns.read_rows(out)
     assert sorted(rows["U"]) == [0.3, 0.7] and len(pd.read_parquet(out / "results.parquet")) == 2
     assert list(pd.read_parquet(out / "superseded.parquet")["U"]) == [0.6]
+
+
+# --- a factor that changes which FMU fills a component -------------------------------------------
+FMUS = ROOT / "fmus"
+LAWS = {"SMC": {"controller": {"fmu": str(FMUS / "SMC.fmu"), "parameters": {"lambda": 1.5}}},
+        "PID": {"controller": {"fmu": str(FMUS / "PID.fmu"), "parameters": {"Kp": 30.0}}}}
+
+
+def _law_campaign(folder: Path, **changes) -> Path:
+    doc = {"factors": {"law": {"components": LAWS, "label": "controller"}, "U": {"values": [0.3, 0.6]}},
+           "set": {"plant.U0": "U", "reference.speed_table": "0 {U}"}, "design": {"type": "grid"}}
+    doc.update(changes)
+    return write_campaign(folder, **doc)
+
+
+def test_a_campaign_compares_laws_and_each_row_is_the_run_of_that_law_s_own_system(tmp_path):
+    """Each row equals a single run of a system file written by hand with that FMU in the loop (the
+    independent expectation), and the law's level is the row's column."""
+    c = campaigns.load(_law_campaign(tmp_path))
+    assert sorted({case.variant for case in c.cases}) == ["law=PID", "law=SMC"] and len(c.cases) == 4
+    campaigns.run(c, tmp_path / "out", workers=2, progress=False, announce=lambda t: None)
+    rows = campaigns.read_rows(tmp_path / "out").set_index(["law", "U"])
+    base = json.loads(SYSTEM.read_text())
+    for law, fills in LAWS.items():
+        for U in (0.3, 0.6):
+            doc = json.loads(json.dumps(base))
+            for comp in doc["components"]:
+                comp["fmu"] = str((SYSTEM.parent / comp["fmu"]).resolve())
+                if comp["name"] == "controller":
+                    comp["fmu"], comp["parameters"] = fills["controller"]["fmu"], fills["controller"]["parameters"]
+            by_hand = tmp_path / f"{law}-{U}.json"
+            by_hand.write_text(json.dumps(doc))
+            from orchestrator import simulate
+            result = simulate(by_hand, stop_time=4.0, output=None, parameters={
+                "plant.U0": U, "reference.speed_table": f"0 {U}"})
+            assert rows.loc[(law, U), "psi_final_deg"] == pytest.approx(math.degrees(result["plant.psi"][-1]),
+                                                                         rel=1e-9), (law, U)
+    # the two laws differ (a factor that filled nothing would give equal rows)
+    assert rows.loc[("SMC", 0.6), "psi_final_deg"] != rows.loc[("PID", 0.6), "psi_final_deg"]
+
+
+LAW_INVALID = [
+    ({"law": {"components": {"X": {"autopilot": {"fmu": str(FMUS / "SMC.fmu")}}}}}, "$.factors (law=X)",
+     "component 'autopilot'"),
+    ({"law": {"components": {"X": {"controller": {"fmu": str(FMUS / "Nowhere.fmu")}}}}}, "$.factors (law=X)",
+     "Nowhere.fmu"),
+    ({"law": {"components": {"X": {"controller": {"fmu": str(FMUS / "SMC.fmu"), "parameters": {"Kp": 1.0}}}}}},
+     "$.factors (law=X)", "Kp"),
+    ({"law": {"components": {"X": {"controller": {"fmu": str(FMUS / "SMC.fmu")}}}, "values": [1]}},
+     "$.factors.law", "not values and components"),
+]
+
+
+@pytest.mark.parametrize("factors, where, why", LAW_INVALID, ids=[w[2] for w in LAW_INVALID])
+def test_a_bad_level_of_a_components_factor_is_named(tmp_path, capsys, factors, where, why):
+    path = write_campaign(tmp_path, factors={**factors, "U": {"values": [0.3]}},
+                          set={"plant.U0": "U"}, design={"type": "grid"})
+    assert main(["campaign", "validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: {where}" in err and why in err, err
+    assert "Traceback" not in err
+
+
+def test_a_set_target_must_be_a_variable_of_every_law_s_system(tmp_path, capsys):
+    """controller.lambda is the SMC's; the PID has none: the target is refused, naming it."""
+    path = _law_campaign(tmp_path, set={"controller.lambda": 2.0, "plant.U0": "U"})
+    assert main(["campaign", "validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "$.set.controller.lambda" in err and "not a variable" in err, err

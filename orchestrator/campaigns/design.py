@@ -2,7 +2,9 @@
 
 A factor is discrete (``values``), a range (``low``/``high``, uniform) or a distribution
 (``uniform`` on low..high, ``normal`` with mean/std, ``lognormal`` with mu/sigma of the log;
-``low``/``high`` truncate the last two). Designs:
+``low``/``high`` truncate the last two), or a choice of which FMU fills a component
+(``components``: its levels are names, each giving an FMU and its parameters per component; a
+discrete factor in every design). Designs:
 
 - ``grid``: the full factorial of the discrete factors' values and of ``levels`` points of each
   other factor (a range: evenly spaced including both ends; a distribution: its quantiles at
@@ -39,9 +41,17 @@ class Factor:
         # "label" and "unit" only name the factor in reports (the values are the file's as given)
         self.name, self.spec = name, spec
         where = f"$.factors.{name}"
-        kinds = [k for k in ("values", "distribution") if k in spec]
+        kinds = [k for k in ("values", "distribution", "components") if k in spec]
         if len(kinds) > 1:
-            raise DesignError(f"{where}: give either 'values' or 'distribution', not both")
+            raise DesignError(f"{where}: give one of 'values', 'distribution' or 'components', not {' and '.join(kinds)}")
+        self.fills: dict = {}  # level -> {component: {"fmu": ..., "parameters": ...}}: which FMU fills it
+        if "components" in spec:
+            self.kind, self.fills = "values", spec["components"]
+            extra = sorted(set(spec) - {"components"} - set(DISPLAY))
+            if extra:
+                raise DesignError(f"{where}: a factor with 'components' takes nothing else (found {', '.join(extra)})")
+            self.values = list(self.fills)
+            return
         if "values" in spec:
             self.kind = "values"
             extra = sorted(set(spec) - {"values"} - set(DISPLAY))

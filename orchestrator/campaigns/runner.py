@@ -176,7 +176,7 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
         try:
             _check_workers(client)
             shipped = time.perf_counter()
-            fmus = _ship_fmus(client, campaign.system)
+            fmus = _ship_fmus(client, _systems_run(campaign))
             shipping_s = time.perf_counter() - shipped
         except BaseException:
             _close(client, cluster)
@@ -196,12 +196,16 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
     import pickle
     from dataclasses import replace
     system = campaign.system
-    # the system as data, without what the client read from its files (the worker reads its copies);
-    # its key, for the worker's cache, is its whole content (the file, the overrides, the FMUs)
-    portable = replace(system, descriptions=None, checked=False, warnings=())
-    key = hashlib.sha256(pickle.dumps((portable, sorted(fmus.items())))).hexdigest()
-    common = {"system": portable, "system_key": key,
-              "fmus": fmus, "experiment": [system.start, system.stop, system.step, system.algorithm],
+    # each system the cases run as data, without what the client read from its files (the worker
+    # reads its copies); its key, for the worker's cache, is its whole content (the file, the
+    # overrides, the FMUs)
+    by_variant = {}
+    for variant, one in _systems_run(campaign).items():
+        portable = replace(one, descriptions=None, checked=False, warnings=())
+        own = {c.name: fmus[variant][c.name] for c in one.components}
+        key = hashlib.sha256(pickle.dumps((portable, sorted(own.items())))).hexdigest()
+        by_variant[variant] = {"system": portable, "system_key": key, "fmus": own}
+    common = {"experiment": [system.start, system.stop, system.step, system.algorithm],
               "metrics": campaign.metrics, "signals": metric_kinds.signals(campaign.metrics),
               "keep_logs": campaign.keep_logs, "timeout_s": campaign.timeout_s}
     writer = _Writer(out_dir, run_number)
@@ -220,8 +224,9 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
         started = time.monotonic()
         milestones = {max(1, round(len(todo) * k / 10)) for k in range(1, 11)}
         for case in todo:
-            payload = {**common, "case": {"index": case.index, "key": case.key, "factors": case.factors,
-                                          "parameters": case.parameters}}
+            payload = {**common, **by_variant[case.variant],
+                       "case": {"index": case.index, "key": case.key, "factors": case.factors,
+                                "parameters": case.parameters}}
             future = client.submit(run_case, payload, key=f"case-{case.key}-run{run_number}", pure=False)
             by_key[future.key] = case
             futures.append(future)
@@ -301,19 +306,28 @@ def _check_workers(client) -> None:
                             + "; install the client's versions on the workers")
 
 
-def _ship_fmus(client, system) -> dict[str, str]:
-    """Each FMU of the system to every worker once, as bytes (FmuStore); ``{component: sha256}``."""
+def _systems_run(campaign) -> dict:
+    """variant -> the system its cases run: the file's alone (""), or one per level of a factor
+    that changes which FMU fills a component."""
+    return campaign.systems or {"": campaign.system}
+
+
+def _ship_fmus(client, systems: dict) -> dict[str, dict[str, str]]:
+    """Each FMU of the systems to every worker once, as bytes (FmuStore); ``{variant: {component:
+    sha256}}``."""
     import hashlib
-    by_component, store = {}, {}
-    for c in system.components:
-        data = Path(c.fmu).read_bytes()
-        sha = hashlib.sha256(data).hexdigest()
-        by_component[c.name] = sha
-        store[sha] = (Path(c.fmu).name, data)
+    by_variant, store = {}, {}
+    for variant, system in systems.items():
+        by_variant[variant] = {}
+        for c in system.components:
+            data = Path(c.fmu).read_bytes()
+            sha = hashlib.sha256(data).hexdigest()
+            by_variant[variant][c.name] = sha
+            store[sha] = (Path(c.fmu).name, data)
     # one plugin per set of FMUs: a campaign beside it on the same cluster keeps its own
     key = hashlib.sha256(",".join(sorted(store)).encode()).hexdigest()[:16]
     from .shipping import FmuStore  # imports distributed: only when a campaign runs
     client.register_plugin(FmuStore(store), name=f"{FmuStore.name}-{key}")
-    return by_component
+    return by_variant
 
 

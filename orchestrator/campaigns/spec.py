@@ -33,6 +33,7 @@ class Case:
     key: str                 # content hash: system file, FMUs, parameters, experiment, metrics
     factors: dict
     parameters: dict         # component.variable -> value
+    variant: str = ""        # which FMUs fill the components (Campaign.systems); "": the system file's
 
 
 @dataclass
@@ -50,6 +51,10 @@ class Campaign:
     retries: int = DEFAULT_RETRIES
     cases: list[Case] = field(default_factory=list)
     fmu_sha256: dict = field(default_factory=dict)
+    # variant -> the checked system its cases run: the file's ("") or, for a factor with
+    # "components", the one in which the level's FMUs fill those components
+    systems: dict = field(default_factory=dict)
+    variant_fmu_sha256: dict = field(default_factory=dict)
 
     def resolved(self) -> dict:
         """What campaign.json records: the file as written, its cases' count, the FMUs' hashes."""
@@ -57,7 +62,12 @@ class Campaign:
                 "system": str(self.system.path), "system_sha256": self.system.sha256,
                 "experiment": {"start": self.system.start, "stop": self.system.stop, "step": self.system.step,
                                "algorithm": self.system.algorithm},
-                "fmu_sha256": self.fmu_sha256}
+                "fmu_sha256": self.fmu_sha256,
+                **({"variants": self.variant_fmu_sha256} if self.variant_fmu_sha256 else {})}
+
+    def system_of(self, case: Case):
+        """The checked system ``case`` runs (with its FMUs, before its parameters)."""
+        return self.systems.get(case.variant, self.system)
 
 
 # The columns every row has; a factor or a metric may not take one of these names.
@@ -137,8 +147,11 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True,
             problems.error("$.system", line)
         problems.raise_if_any()
 
-    types = {f"{c}.{v.name}": (v.type, v.causality) for c, md in system.descriptions.items()
-             for v in md.modelVariables}
+    systems = _variant_systems(path, system, factor_list, case_values, build, problems)
+    problems.raise_if_any()
+    # a target or a metric's signal is one of every system the cases run
+    tables = [_variables(other) for other in systems.values()] or [_variables(system)]
+    types = {k: v for k, v in tables[0].items() if all(t.get(k) == v for t in tables[1:])}
     recordable = {k for k, (t, c) in types.items() if c in ("input", "output", "local")
                   and t in ("Real", "Integer", "Boolean")}
     names = [f.name for f in factor_list]
@@ -181,10 +194,12 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True,
     problems.raise_if_any()
 
     fmu_sha = {c.name: sha256_file(c.fmu) for c in system.components}
+    variant_sha = {v: {c.name: sha256_file(c.fmu) for c in other.components} for v, other in systems.items()}
     campaign = Campaign(path=path, name=doc["name"], document=doc, system=system, factors=factor_list,
                         design=doc["design"], set=doc.get("set", {}), metrics=metric_specs,
                         keep_logs=doc.get("keep_logs", "failed"), timeout_s=float(doc.get("timeout_s", DEFAULT_TIMEOUT_S)),
-                        retries=int(doc.get("retries", DEFAULT_RETRIES)), fmu_sha256=fmu_sha)
+                        retries=int(doc.get("retries", DEFAULT_RETRIES)), fmu_sha256=fmu_sha,
+                        systems=systems, variant_fmu_sha256=variant_sha)
     # a metric's label names it in reports only: changing it leaves the cases as they were
     computed = [{k: v for k, v in m.items() if k != "label"} for m in metric_specs]
     base = {"system": system.sha256, "fmus": fmu_sha, "metrics": computed,
@@ -197,10 +212,15 @@ def load(path: str | Path, check_cases: bool = True, build: bool = True,
             except expressions.ExpressionError as err:
                 problems.error(f"$.set.{target}", f"case {index} ({_show(values)}): {err}")
         # A factor that no `set` uses (a replication) still makes its cases distinct.
-        unused = {n: v for n, v in values.items() if n not in used}
+        variant = _variant_name(factor_list, values)
+        unused = {n: v for n, v in values.items() if n not in used and not _fills_of(factor_list, n)}
         content = {**base, "parameters": params, **({"factors": unused} if unused else {})}
+        if variant:  # its FMUs and their parameters (a campaign without such a factor keeps its keys)
+            other = systems[variant]
+            content["variant"] = {"fmus": variant_sha[variant],
+                                  "parameters": {c.name: c.parameters for c in other.components}}
         key = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
-        campaign.cases.append(Case(index=index, key=key, factors=values, parameters=params))
+        campaign.cases.append(Case(index=index, key=key, factors=values, parameters=params, variant=variant))
         if len(problems.errors) > 20:
             break
     problems.raise_if_any()
@@ -215,13 +235,55 @@ def check_every_case(campaign: Campaign, problems: Problems) -> None:
     from ..systems.validate import check
     for case in campaign.cases:
         try:
-            check(campaign.system.with_parameters(case.parameters))
+            check(campaign.system_of(case).with_parameters(case.parameters))
         except InvalidSystem as err:
             first = err.problems.errors[0].split(": ", 1)[-1]
             problems.error(f"case {case.index} ({_show(case.factors)})", first)
             if len(problems.errors) > 20:
                 problems.error("$", "more cases fail; stopped at 20")
                 return
+
+
+def _variables(system) -> dict:
+    """component.variable -> (type, causality), from a checked system's model descriptions."""
+    return {f"{c}.{v.name}": (v.type, v.causality) for c, md in system.descriptions.items()
+            for v in md.modelVariables}
+
+
+def _fills_of(factor_list, name: str) -> dict:
+    return next((f.fills for f in factor_list if f.name == name), {})
+
+
+def _variant_name(factor_list, values: dict) -> str:
+    """The case's variant: its levels of the factors with "components" ("" when there are none)."""
+    return ",".join(f"{f.name}={values[f.name]}" for f in factor_list if f.fills)
+
+
+def _variant_systems(path: Path, system, factor_list, case_values, build: bool, problems: Problems) -> dict:
+    """Each variant the cases use, checked: the system with the levels' FMUs filling their components
+    (their files relative to the campaign file)."""
+    from ..api import check
+    out = {}
+    for values in case_values:
+        variant = _variant_name(factor_list, values)
+        if not variant or variant in out:
+            continue
+        fills, where = {}, {}
+        for f in (f for f in factor_list if f.fills):
+            level = values[f.name]
+            for component, spec in f.fills[level].items():
+                at = f"$.factors.{f.name}.components.{level}.{component}"
+                if component in fills:
+                    problems.error(at, f"component {component!r} is filled by {where[component]} too: one factor "
+                                       f"per component")
+                fills[component] = ((path.parent / spec["fmu"]).resolve(), spec.get("parameters", {}))
+                where[component] = at
+        try:
+            out[variant] = check(system.with_components(fills), build=build)
+        except InvalidSystem as err:
+            for line in err.problems.errors:
+                problems.error(f"$.factors ({variant})", line)
+    return out
 
 
 def _setter(value, kind: str, factor_names: list[str]):

@@ -132,6 +132,27 @@ class System:
         problems.raise_if_any()
         return self._derived(components=components, overrides={**self.overrides, "set": changed})
 
+    def with_components(self, fills: Mapping[str, tuple[Path, dict]]) -> "System":
+        """A new system in which other FMUs fill some components: ``{component: (fmu, parameters)}``.
+        The connections stay; the component's parameters are the new FMU's (the file's were the old
+        one's). An unknown component raises ``InvalidSystem``; the rest is ``check``'s."""
+        from ..errors import Problems, nearest
+
+        if not fills:
+            return self
+        names = [c.name for c in self.components]
+        problems = Problems(self.path)
+        for name in fills:
+            if name not in names:
+                problems.error(f"component {name!r}", f"unknown{nearest(name, names)}; components: {', '.join(names)}")
+        problems.raise_if_any()
+        components = [replace(c, fmu=Path(fills[c.name][0]), fmu_text=str(fills[c.name][0]),
+                              parameters=dict(fills[c.name][1])) if c.name in fills else c
+                      for c in self.components]
+        changed = {**self.overrides.get("fmu", {}), **{n: str(f) for n, (f, _) in fills.items()}}
+        # (the descriptions were the old FMUs': check reads the new ones)
+        return self._derived(components=components, overrides={**self.overrides, "fmu": changed}, descriptions=None)
+
     def with_experiment(self, *, stop: float | None = None, step: float | None = None,
                         algorithm: str | None = None, start: float | None = None,
                         output: Path | str | None = None, max_steps: int | None = None,
