@@ -134,8 +134,9 @@ class System:
 
     def with_components(self, fills: Mapping[str, tuple[Path, dict]]) -> "System":
         """A new system in which other FMUs fill some components: ``{component: (fmu, parameters)}``.
-        The connections stay; the component's parameters are the new FMU's (the file's were the old
-        one's). An unknown component raises ``InvalidSystem``; the rest is ``check``'s."""
+        The connections stay. A component that changes FMU takes ``parameters`` alone (the file's were
+        the other FMU's); one that keeps its FMU takes them over the file's. An unknown component
+        raises ``InvalidSystem``; the rest is ``check``'s."""
         from ..errors import Problems, nearest
 
         if not fills:
@@ -146,9 +147,13 @@ class System:
             if name not in names:
                 problems.error(f"component {name!r}", f"unknown{nearest(name, names)}; components: {', '.join(names)}")
         problems.raise_if_any()
-        components = [replace(c, fmu=Path(fills[c.name][0]), fmu_text=str(fills[c.name][0]),
-                              parameters=dict(fills[c.name][1])) if c.name in fills else c
-                      for c in self.components]
+        def filled(c: Component) -> Component:
+            fmu, parameters = Path(fills[c.name][0]), dict(fills[c.name][1])
+            same = fmu.resolve() == Path(c.fmu).resolve()
+            return replace(c, fmu=fmu, fmu_text=c.fmu_text if same else str(fmu),
+                           parameters={**c.parameters, **parameters} if same else parameters)
+
+        components = [filled(c) if c.name in fills else c for c in self.components]
         changed = {**self.overrides.get("fmu", {}), **{n: str(f) for n, (f, _) in fills.items()}}
         # (the descriptions were the old FMUs': check reads the new ones)
         return self._derived(components=components, overrides={**self.overrides, "fmu": changed}, descriptions=None)
