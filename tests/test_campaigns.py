@@ -407,3 +407,63 @@ def test_a_set_target_must_be_a_variable_of_every_law_s_system(tmp_path, capsys)
     assert main(["campaign", "validate", str(path)]) == 2
     err = capsys.readouterr().err
     assert "$.set.controller.lambda" in err and "not a variable" in err, err
+
+
+# --- crossed designs: every sample point at every value of a discrete factor ----------------------
+def test_a_crossed_design_runs_every_point_at_every_value_and_each_value_is_the_design_alone():
+    """lhs over (a, b) crossed with law: each law's rows are, in index order, exactly the lhs design
+    of (a, b) alone with the same seed (the independent expectation: design.cases without cross)."""
+    import pandas as pd
+    spec = {"a": {"low": 0.0, "high": 1.0}, "law": {"values": ["x", "y", "z"]}, "b": {"low": 2.0, "high": 3.0}}
+    crossed = design.cases(design.factors(spec), {"type": "lhs", "samples": 7, "seed": 4, "cross": ["law"]})
+    alone = design.cases(design.factors({k: v for k, v in spec.items() if k != "law"}),
+                         {"type": "lhs", "samples": 7, "seed": 4})
+    rows = pd.DataFrame(crossed)
+    assert len(rows) == 21 and list(rows.columns) == ["a", "law", "b"]
+    for law in ("x", "y", "z"):
+        part = rows[rows["law"] == law][["a", "b"]].to_dict("records")
+        assert part == alone, law
+    assert design.count(design.factors(spec), {"type": "lhs", "samples": 7, "seed": 4, "cross": ["law"]}) == 21
+
+
+def test_sobol_indices_of_each_crossed_value_are_those_of_its_own_function():
+    """Y = x1 + 2 x2 under law p, 2 x1 + x2 under law q, on a saltelli design crossed with law:
+    S_T = 0.2, 0.8 for p and 0.8, 0.2 for q (additive: S1 = ST)."""
+    import pandas as pd
+    from orchestrator.campaigns.sensitivity import sobol_indices
+    spec = {"type": "saltelli", "samples": 512, "seed": 3, "cross": ["law"]}
+    factors = design.factors({"x1": {"low": 0.0, "high": 1.0}, "x2": {"low": 0.0, "high": 1.0},
+                              "law": {"values": ["p", "q"]}})
+    rows = pd.DataFrame(design.cases(factors, spec))
+    rows["index"] = range(len(rows))
+    rows["y"] = np.where(rows["law"] == "p", rows["x1"] + 2 * rows["x2"], 2 * rows["x1"] + rows["x2"])
+    for law, (e1, e2) in (("p", (0.2, 0.8)), ("q", (0.8, 0.2))):
+        s = sobol_indices(spec, ["x1", "x2"], rows[rows["law"] == law], "y")["indices"]
+        assert s["x1"]["ST"] == pytest.approx(e1, abs=0.04) and s["x2"]["ST"] == pytest.approx(e2, abs=0.04), law
+    with pytest.raises(ValueError, match="needs all"):  # a level with a case missing is not a design
+        sobol_indices(spec, ["x1", "x2"], rows[rows["law"] == "p"].iloc[1:], "y")
+
+
+@pytest.mark.parametrize("design_spec, why", [
+    ({"type": "lhs", "samples": 4, "seed": 1, "cross": ["speed"]}, "'speed' is not a factor"),
+    ({"type": "lhs", "samples": 4, "seed": 1, "cross": ["turn_deg"]}, "'turn_deg' is not discrete"),
+    ({"type": "grid", "cross": ["U"]}, "a grid crosses every factor already"),
+])
+def test_a_bad_cross_is_refused_naming_it(tmp_path, capsys, design_spec, why):
+    path = write_campaign(tmp_path, design=design_spec)
+    assert main(["campaign", "validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: $.design.cross" in err and why in err, err
+
+
+def test_a_level_that_keeps_a_component_s_fmu_adds_its_parameters_to_the_file_s():
+    """The recommended controller as a level of the laws campaign is the hand-written
+    ssp/scenario3_best.json: the reference keeps the scenario's profile and takes the governor."""
+    from orchestrator import load
+    c = campaigns.load(ROOT / "ssp" / "campaigns" / "uncertainty-laws.json", check_cases=False)
+    made, by_hand = c.systems["law=Recommended"], load(ROOT / "ssp" / "scenario3_best.json")
+    for name in ("reference", "controller", "allocator", "plant"):
+        assert made.component(name).parameters == by_hand.component(name).parameters, name
+        assert made.component(name).fmu.resolve() == by_hand.component(name).fmu.resolve(), name
+    other = c.systems["law=IntegralSMC-CA"].component("controller")
+    assert other.fmu.name == "IntegralSMC.fmu" and other.parameters == {}  # another FMU: the file's are not its

@@ -18,6 +18,12 @@ discrete factor in every design). Designs:
   with ``"second_order": true``; N a power of 2. Every case is still uniform in the unit cube, so
   the rows are also a Monte Carlo sample of the factors' distributions.
 
+``"cross": [names]`` in a sampled design runs every sample point at every value of these
+discrete factors (the full factorial of their values), so that two laws or two settings meet the
+same draws of the others: a paired comparison (common random numbers). The points are drawn over
+the other factors alone, and each point's cases follow each other (index = point x levels + k), so
+that the rows of one value are, in index order, a whole design of their own (saltelli included).
+
 All cases are made in the client before any worker starts, in index order: the seed alone fixes
 them, whatever the number of workers or the order in which cases finish.
 """
@@ -118,9 +124,29 @@ def factors(spec: dict) -> list[Factor]:
     return [Factor(name, f) for name, f in spec.items()]
 
 
+def crossed(factor_list: list[Factor], design: dict) -> tuple[list[Factor], list[Factor]]:
+    """(the factors the design crosses with every point, the others)."""
+    names = list(design.get("cross", ()))
+    known = {f.name: f for f in factor_list}
+    for name in names:
+        if name not in known:
+            raise DesignError(f"$.design.cross: {name!r} is not a factor (factors: {', '.join(known)})")
+        if known[name].kind != "values":
+            raise DesignError(f"$.design.cross: {name!r} is not discrete: only factors with 'values' or "
+                              f"'components' are crossed")
+    if names and design["type"] == "grid":
+        raise DesignError("$.design.cross: a grid crosses every factor already; cross is for sampled designs")
+    if len(names) == len(factor_list) and names:
+        raise DesignError("$.design.cross: every factor is crossed; use a grid")
+    return [known[n] for n in names], [f for f in factor_list if f.name not in names]
+
+
 def count(factor_list: list[Factor], design: dict) -> int:
     """How many cases the design makes, before making any."""
     kind = design["type"]
+    cross, others = crossed(factor_list, design)
+    if cross:
+        return count(others, {k: v for k, v in design.items() if k != "cross"}) * math.prod(len(f.values) for f in cross)
     if kind == "grid":
         levels = design.get("levels", DEFAULT_LEVELS)
         return math.prod(len(f.values) if f.kind == "values" else int(f.spec.get("levels", levels))
@@ -141,6 +167,16 @@ def cases(factor_list: list[Factor], design: dict, max_cases: int = DEFAULT_MAX_
     if total > max_cases:
         raise DesignError(f"$.design: the design makes {total} cases; at most {max_cases} "
                           f"(raise the cap with --max-cases)")
+    cross, others = crossed(factor_list, design)
+    if cross:  # the points over the others, each at every combination of the crossed values
+        points = cases(others, {k: v for k, v in design.items() if k != "cross"}, max_cases)
+        names = [f.name for f in factor_list]
+        out = []
+        for point in points:
+            for combo in itertools.product(*(f.values for f in cross)):
+                values = {**point, **dict(zip((f.name for f in cross), combo))}
+                out.append({n: values[n] for n in names})
+        return out
     if kind == "grid":
         if "samples" in design:
             raise DesignError("$.design.samples: a grid's size is the product of its levels; use 'levels'")

@@ -232,7 +232,16 @@ def report(out_dir: Path) -> Path:
             lines.append(save(fig, f"distribution_{m}"))
         lines.append("")
     if doc["design"]["type"] == "saltelli":
-        lines += sensitivity_lines(doc["design"], factors, rows, metrics)
+        cross = list(doc["design"].get("cross", ()))
+        others = [f for f in factors if f not in cross]
+        if not cross:
+            lines += sensitivity_lines(doc["design"], factors, rows, metrics)
+        else:
+            lines += [f"## Sensitivity: Sobol' indices for each value of {', '.join(cross)}", ""]
+        for level, part in (rows.groupby(cross) if cross else ()):  # each crossed value: a design of its own
+            level = level if isinstance(level, tuple) else (level,)
+            named = ", ".join(f"{f} = {v}" for f, v in zip(cross, level))
+            lines += [f"### {named}", ""] + sensitivity_lines(doc["design"], others, part, metrics)[2:]
     if metrics:
         worst_by = metrics[0]
         worst = ok.sort_values(worst_by, ascending=False).head(10)
