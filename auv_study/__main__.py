@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from orchestrator.cli import finite_float
+from orchestrator.cli_args import finite_float
 
 EXIT_FAILED, EXIT_INVALID = 1, 2
 
