@@ -1,5 +1,5 @@
 """Running OpenModelica's OMSimulator on an FMU or an exported SSP, for comparison (the interop
-matrix and tests/test_omsimulator.py), as its users run it: its command line, or its Python API
+matrix and tests/interop/test_omsimulator.py), as its users run it: its command line, or its Python API
 in its own interpreter (OMSimulator's venv: its package, lxml and requests, nothing of ours).
 
 Where it is: ``OMSIMULATOR_HOME`` (the install prefix: ``bin/OMSimulator``,

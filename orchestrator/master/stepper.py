@@ -4,7 +4,7 @@ A step of four FMUs is about twenty FMI calls; from Python each costs about 1 us
 argument conversion whatever the FMU does (docs/performance.md). ``NativeSteps`` hands the same
 functions, components and ctypes arrays the Python loop uses (``ComponentStep``) to C, which
 makes the same calls in the same order: the results are identical, bit for bit
-(tests/test_stepper.py runs both).
+(tests/master/test_stepper.py runs both).
 
 The wheel carries the library compiled (setup.py); elsewhere it is compiled at first use with the
 machine's C compiler into the user's cache

@@ -1,5 +1,5 @@
 // A live run's client: the @foxglove/ws-protocol package's FoxgloveClient (npm), over the `ws`
-// package's WebSocket, as a third-party viewer would connect. Run by tests/test_live.py:
+// package's WebSocket, as a third-party viewer would connect. Run by tests/master/test_live.py:
 //
 //   node live_client.js URL TOPICS SET_AT SET_NAME SET_VALUE
 //

@@ -1,5 +1,5 @@
 """A host that walks an FMU through FMI 2.0's co-simulation state machine, the allowed calls and
-the refused ones, and prints what each returned and said as JSON (tests/test_state_machine.py runs
+the refused ones, and prints what each returned and said as JSON (tests/fmus/test_state_machine.py runs
 it in process and out of process).
 
     python state_machine.py PLANT.fmu

@@ -340,7 +340,7 @@ def test_an_ssd_with_an_algorithm_that_is_none_is_refused_by_validate(tmp_path, 
     assert "algorithm 'bogus': valid are 'gauss-seidel', 'jacobi'" in refused(capsys, "validate", bad)
 
 
-# --- the FMUs in a Python host (the C host's misuse is in tests/test_c_host.py) ---------------------
+# --- the FMUs in a Python host (the C host's misuse is in tests/fmus/test_c_host.py) ---------------------
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_fmi2reset_gives_the_same_run_again_in_fmpy(name):
     """fmpy's parameter variation resets an instance between runs: the same run after fmi2Reset."""

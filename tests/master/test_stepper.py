@@ -13,7 +13,7 @@ import orchestrator
 from orchestrator.master import stepper
 from orchestrator.master.manipulators import Manipulator
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIO3 = ROOT / "ssp" / "scenario3.json"
 
 pytestmark = pytest.mark.skipif(stepper.library() is None, reason="no C compiler: only the Python loop runs")

@@ -68,7 +68,7 @@ def test_the_wheel_runs_everything_from_an_empty_folder(installed):
     assert len(ours) == len(theirs["time"]) == 501
     for name, values in theirs.items():
         column = "time" if name == "time" else f"Plant.{name}"
-        # equal to round-off: fmpy steps by differences of its grid points (tests/test_outputs.py)
+        # equal to round-off: fmpy steps by differences of its grid points (tests/master/test_outputs.py)
         assert np.allclose(ours[column].to_numpy(), values, rtol=1e-12, atol=1e-13), name
 
     # the README's API example, run as written from this folder

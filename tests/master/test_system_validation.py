@@ -174,7 +174,7 @@ def test_set_on_the_command_line_is_checked_like_the_file(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def feedthrough_fmu(tmp_path_factory):
     dest = tmp_path_factory.mktemp("feedthrough")
-    return FmuBuilder.build_FMU(Path(__file__).parent / "fixtures" / "Feedthrough.py", dest=dest)
+    return FmuBuilder.build_FMU(Path(__file__).resolve().parents[1] / "fixtures" / "Feedthrough.py", dest=dest)
 
 
 def test_algebraic_loop_under_gauss_seidel_names_the_cycle(tmp_path, capsys, feedthrough_fmu):

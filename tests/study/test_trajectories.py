@@ -4,7 +4,7 @@ recommended controller, against trajectories stored before the work on the cost 
 Speed work must not change a result by more than round-off: 1e-12 in each signal's unit.
 
 Regenerate only when a result is meant to change, and say so in the commit:
-``python tests/test_trajectories.py --store``.
+``python tests/study/test_trajectories.py --store``.
 """
 from __future__ import annotations
 
@@ -14,9 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-HERE = Path(__file__).resolve().parent
-FIXTURE = HERE / "fixtures" / "trajectories.npz"
-ROOT = HERE.parent
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURE = ROOT / "tests" / "fixtures" / "trajectories.npz"
 RUNS = ("scenario1", "scenario2", "scenario3", "scenario3_best")
 EVERY = 20
 TOLERANCE = 1e-12
