@@ -64,9 +64,9 @@ def controller_label(meta: dict) -> str:
     name = meta.get("run", {}).get("name", "")
     ctrl = meta.get("fmu/controller", {}).get("modelName", "?")
     alloc = meta.get("fmu/allocator", {}).get("modelName", "?")
-    label = {("SMC", "Allocator"): "SMC-CA", ("SMC", "RudderAllocator"): "SMC rudder-only",
-             ("PID", "Allocator"): "PID-CA", ("PID", "RudderAllocator"): "PID rudder-only"}.get((ctrl, alloc),
-                                                                                               f"{ctrl}+{alloc}")
+    from components.registry import BY_NAME
+    known = BY_NAME.get(alloc)  # the allocator's suffix, from its registry entry (SMC-CA, SMC rudder-only)
+    label = f"{ctrl}{known.label}" if known is not None and known.label else f"{ctrl}+{alloc}"
     if "paper_gains" in name:
         label += " (paper gains)"
     if "refmodel" in name:

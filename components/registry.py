@@ -12,7 +12,9 @@ Per FMU:
 - ``alone``: Real inputs that make it do something when it runs by itself, which any FMI tool can
   pass (OMSimulator passes no String);
 - ``exercise``: start values for hosts that take every type (the C host), a livelier case;
-- ``refused``: a parameter and a value its initialization refuses (fmi2Error, named).
+- ``refused``: a parameter and a value its initialization refuses (fmi2Error, named);
+- ``label``: an allocator's suffix in the study's legends (SMC-CA, SMC rudder-only); a controller
+  is named by its name.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ class Fmu:
     exercise: dict = field(default_factory=dict)
     refused: tuple = ()
     module: str = ""
+    label: str = ""     # in the study's legends: an allocator's suffix to its controller's name
 
     @property
     def module_name(self) -> str:
@@ -39,9 +42,10 @@ FMUS = (
     Fmu("Plant", "plant", alone={"delta_cmd": 0.1},
         exercise={"delta_cmd": 0.1, "u_bow_cmd": 0.5, "U_cmd": 0.6}, refused=("T_U", -1.0)),
     Fmu("SMC", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("lambda", -1.0)),
-    Fmu("Allocator", "allocator", alone={"tau_c": 2.0}, exercise={"tau_c": 3.0, "U": 0.5}, refused=("W", 0.0)),
+    Fmu("Allocator", "allocator", alone={"tau_c": 2.0}, exercise={"tau_c": 3.0, "U": 0.5}, refused=("W", 0.0),
+        label="-CA"),
     Fmu("RudderAllocator", "allocator", alone={"tau_c": 1.0}, exercise={"tau_c": 1.0, "U": 0.8},
-        refused=("U_min", 0.0)),
+        refused=("U_min", 0.0), label=" rudder-only"),
     Fmu("PID", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("Kp", -1.0)),
     Fmu("IntegralSMC", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4},
         refused=("lambda", -1.0)),
