@@ -1,0 +1,178 @@
+"""docs/robustness.md's results part, written from the campaigns' results in one order, each part's
+inputs passed to it: the recommended controller against its targets, what limits it, the calm and
+disturbed envelopes, the Monte Carlo, the margin chart."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .campaigns import BEST, CONTROLLERS, DOC, ENVELOPES, TARGETS, envelope_grid
+from .envelope_page import calm_section, envelope_section
+from .results import (authority, best_planner, envelope_table, failed, monte_carlo_stats, nominal_case,
+                      nominal_system, path_band_entry, percentile, rows, stop_on_target_ratio, uncertainty_rows)
+from .text import _f
+from .uncertainty_page import margin_section, uncertainty_section
+
+
+def write(out: Path, doc: Path = DOC, figures: Path | None = None) -> Path:
+    """Write the results part of docs/robustness.md (everything after RESULTS_MARK) and its figures."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures = figures or doc.parent / "robustness"
+    figures.mkdir(parents=True, exist_ok=True)
+    rel = figures.relative_to(doc.parent) if figures.is_relative_to(doc.parent) else figures
+    def save(fig, stem: str, alt: str) -> list[str]:
+        """Write the figure; its markdown lines."""
+        fig.savefig(figures / f"{stem}.png", dpi=90, bbox_inches="tight")
+        plt.close(fig)
+        return [f"![{alt}]({rel}/{stem}.png)", ""]
+
+    env = envelope_table(out)
+    import shutil
+    shutil.copyfile(out / "bounds.csv", figures / "bounds.csv")  # the bound of every cell, kept with the page
+    speeds, steps, step_time = envelope_grid()
+    present = [c for c in CONTROLLERS if (env["controller"] == c).any()]
+    mc_stats = monte_carlo_stats(uncertainty_rows(out, present))
+    body = envelope_section(env, present, speeds, steps, step_time, save, plt)
+    body += uncertainty_section(out, present, save, plt, figures)
+    body += margin_section(out, save, plt)
+    try:
+        calm = envelope_table(out, "envelope-calm")
+    except FileNotFoundError:
+        calm = None
+    if calm is not None:
+        import shutil
+        shutil.copyfile(out / ENVELOPES["envelope-calm"][1], figures / ENVELOPES["envelope-calm"][1])
+        body = calm_section(calm, [c for c in CONTROLLERS if (calm["controller"] == c).any()]) + body
+    lines = targets_section(env, mc_stats, calm) + limits_section(env, out) + body
+    text = doc.read_text() if doc.is_file() else "# The study beyond the paper\n\n" + RESULTS_MARK + "\n"
+    head = text.split(RESULTS_MARK)[0]
+    doc.write_text(head + RESULTS_MARK + "\n\n" + GENERATED_NOTE + "\n\n" + "\n".join(lines).rstrip() + "\n")
+    return doc
+
+
+RESULTS_MARK = "<!-- results: everything below is written by `python -m auv_study robustness` -->"
+GENERATED_NOTE = ("Regenerate with `python -m auv_study robustness` (runs or resumes the campaigns into "
+                  "`runs/robustness`, then writes this part and `docs/robustness/*.png`; "
+                  "`--report-only` rewrites from the results already there).")
+
+
+def targets_section(env, mc_stats: dict, calm=None) -> list[str]:
+    """Issue 17's targets for the recommended controller beside what the campaigns measured."""
+    from ..bound import minimum_settling_time
+    from ..paper import S3_SPEED, S3_TURN_RAD, WINDOWS
+    t = TARGETS
+    bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True, disturbance_time0=WINDOWS["scenario3"][0])
+    s3 = nominal_case(BEST)
+    part = env[env["controller"] == BEST]
+    ratio = part["ratio"].to_numpy(dtype=float)
+    ratio = np.where(np.isfinite(ratio), ratio, np.inf)
+    over = part["step.overshoot_pct"].to_numpy(dtype=float)
+    worst = part.iloc[int(np.argmax(ratio))]
+    rows = [("scenario 3: settling / bound", f"≤ {t['s3_ratio']:.2f}",
+             f"{s3.turn_s / bound.time_s:.3f} ({s3.turn_s:.2f} s / {bound.time_s:.2f} s)",
+             s3.turn_s / bound.time_s <= t["s3_ratio"]),
+            ("scenario 3: overshoot", f"≤ {t['s3_overshoot_pct']:g} %", f"{s3.overshoot_pct:.2f} %",
+             s3.overshoot_pct <= t["s3_overshoot_pct"]),
+            ("envelope (with the 1 N·m disturbance): median settling / bound", f"≤ {t['envelope_median_ratio']:.2f}",
+             f"{np.median(ratio):.3f}", np.median(ratio) <= t["envelope_median_ratio"]),
+            ("envelope: worst cell", f"≤ {t['envelope_worst_ratio']:.2f}",
+             f"{ratio.max():.3f} ({worst['U']:g} m/s, {worst['step_deg']:g}°)", ratio.max() <= t["envelope_worst_ratio"]),
+            ("envelope: overshoot in every cell", f"≤ {t['envelope_overshoot_pct']:g} %",
+             f"max {over.max():.2f} %; {int((over > t['envelope_overshoot_pct']).sum())} of {len(over)} cells over",
+             over.max() <= t["envelope_overshoot_pct"]),
+            ("envelope: cells that hold the band", "all", f"{int((part['step.band_held'] == 1.0).sum())} of {len(part)}",
+             bool((part["step.band_held"] == 1.0).all()))]
+    if calm is not None and (calm["controller"] == BEST).any():
+        q = calm[calm["controller"] == BEST]
+        cr = np.where(np.isfinite(q["ratio"].to_numpy(dtype=float)), q["ratio"].to_numpy(dtype=float), np.inf)
+        cw = q.iloc[int(np.argmax(cr))]
+        rows.insert(3, ("envelope without the disturbance: median settling / bound", f"≤ {t['envelope_median_ratio']:.2f}",
+                        f"{np.median(cr):.3f}", np.median(cr) <= t["envelope_median_ratio"]))
+        rows.insert(5, ("envelope without the disturbance: worst cell", f"≤ {t['envelope_worst_ratio']:.2f}",
+                        f"{cr.max():.3f} ({cw['U']:g} m/s, {cw['step_deg']:g}°)", cr.max() <= t["envelope_worst_ratio"]))
+        cover = q["step.overshoot_pct"].to_numpy(dtype=float)
+        rows.insert(7, ("envelope without the disturbance: overshoot in every cell", f"≤ {t['envelope_overshoot_pct']:g} %",
+                        f"max {cover.max():.2f} %", cover.max() <= t["envelope_overshoot_pct"]))
+    if BEST in mc_stats:
+        m = mc_stats[BEST]
+        rows += [("Monte Carlo: failures", f"{t['mc_failures']}", f"{m['failures']} of {m['cases']}",
+                  m["failures"] <= t["mc_failures"]),
+                 ("Monte Carlo: p99 turn settling / nominal", f"≤ {t['mc_p99_over_nominal']:.1f}",
+                  (f"{_f(m['p99'] / m['nominal'])} ({_f(m['p99'])} s / {_f(m['nominal'])} s)" if math.isfinite(m["p99"])
+                   else f"never: {m['failures'] / m['cases']:.1%} of the cases fail; over those that settle "
+                        f"{m['p99_settled'] / m['nominal']:.2f} ({m['p99_settled']:.2f} s / {m['nominal']:.2f} s)"),
+                  m["p99"] / m["nominal"] <= t["mc_p99_over_nominal"]),
+                 ("Monte Carlo: turn overshoot p99", f"≤ {t['mc_overshoot_p99_pct']:g} %", f"{m['overshoot_p99']:.2f} %",
+                  m["overshoot_p99"] <= t["mc_overshoot_p99_pct"])]
+    lines = ["### The recommended controller against its targets", "",
+             f"{CONTROLLERS[BEST]}: `ssp/{nominal_system(BEST).name}` and the campaigns' `-{BEST}` files. Every "
+             "settling time here counts only if the heading then stays in the 1° band for 5 s and to the end of its "
+             "window; a Monte Carlo case holds the band only if it is inside it for a whole disturbance period at "
+             "the end.", "",
+             "| target | wanted | measured | met |", "| --- | --- | --- | --- |"]
+    lines += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
+    return lines + ["", "Why the misses are misses, measured, is in \"What limits it\" below.", ""]
+
+
+def limits_section(env, out: Path) -> list[str]:
+    """What keeps the recommended controller from its targets: the physics or the controller, measured."""
+    from dataclasses import replace
+    part = env[env["controller"] == BEST]
+    if not len(part):
+        return []
+    chosen = best_planner()
+    free = replace(chosen, authority_margin=1.0, jerk_margin=1.0)
+    path = np.array([path_band_entry(r.step_deg, r.U, chosen) / r.bound_s for r in part.itertuples()])
+    ideal = np.array([path_band_entry(r.step_deg, r.U, free) / r.bound_s for r in part.itertuples()])
+    aim = np.array([stop_on_target_ratio(r.step_deg) for r in part.itertuples()])
+    loop = part["ratio"].to_numpy(dtype=float)
+    lines = ["### What limits it", "",
+             f"- **Stopping on the target, and the margins: the controller's choice, not the physics.** The bound "
+             f"may stop anywhere in the band, so it brakes inside it and ends at the band's far edge; a turn that stops "
+             f"on its target enters the band later by itself: for an ideal double integrator by "
+             f"{aim.min():.3f}-{aim.max():.3f} × (median {np.median(aim):.3f}; the most for the 10° steps). The planned "
+             f"path alone, before any closed loop, enters the band at a median {np.median(path):.3f} × the bound "
+             f"(worst {path.max():.3f}) with its margins k_a = {chosen.authority_margin:g}, k_j = {chosen.jerk_margin:g}; "
+             f"with none (k_a = k_j = 1) it would be {np.median(ideal):.3f} × (the rest: stopping on the target and the "
+             f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. "
+             "Stopping on the target itself costs little: the bound of a turn that never passes its target and "
+             "ends at rest on it (`python -m auv_study bound --stop-on-target`) is 1.022 × the band bound for 90° at "
+             "0.4 m/s and 1.020 × at 0.8 m/s. Most of the gap is the uniform margins: k_j above 0.6 was measured to "
+             "overshoot the small steps (32 % on 10° at 1.6 m/s with k_j = 0.8), k_a above 0.95 leaves the SMC "
+             "nothing for the disturbance; margins chosen per manoeuvre are the way on.", ""]
+    r = rows(out, "uncertainty", BEST)
+    if r is not None and len(r) and "turn.band_held" in r:
+        fail = failed(r)
+        if fail.any():
+            f = r[fail]
+            weak = np.minimum(authority(f, 0.4), authority(f, 0.8)) < f["A_d"].to_numpy()
+            lines += [f"- **The Monte Carlo's {int(fail.sum())} failures.** In {int(weak.sum())} of them the plant's "
+                      "own authority τmax(U) at one of the scenario's speeds is below the disturbance's amplitude "
+                      "(the physics: no controller can hold the heading there); the other "
+                      f"{int((~weak).sum())} are the controller's (A_d {f['A_d'].min():.2f}-{f['A_d'].max():.2f} N·m, "
+                      f"steady peak to peak {f['turn.steady_p2p_deg'].median():.2f}° median).", ""]
+        else:
+            lines += ["- **The Monte Carlo holds everywhere.** No case of the box fails: the disturbance observer "
+                      "removes the slow disturbance that the boundary layer alone left as a ripple wider than the "
+                      f"band (steady peak to peak p99 {r['turn.steady_p2p_deg'].quantile(0.99):.2f}°, max "
+                      f"{r['turn.steady_p2p_deg'].max():.2f}°).", ""]
+        from scipy.stats import spearmanr
+        over = r["turn.overshoot_pct"].to_numpy(dtype=float)
+        ok = np.isfinite(over)
+        rho = spearmanr(r.loc[ok, "m33_scale"], over[ok]).statistic
+        heavy = r["m33_scale"] > 1.15
+        planned = rows(out, "uncertainty", "smc-ca-planned")
+        before = (f" (the planned reference without the governor: p99 {percentile(planned['turn.overshoot_pct'], 99):.1f} %)"
+                  if planned is not None and len(planned) else "")
+        lines += [f"- **A heavier vehicle than its model.** The turn's overshoot has a p99 of "
+                  f"{percentile(over, 99):.2f} %{before}, median {np.nanmedian(over):.2f} %; with m33 more than 15 % "
+                  f"over the model the median is {np.nanmedian(over[heavy]):.2f} % against "
+                  f"{np.nanmedian(over[~heavy]):.2f} % otherwise (rank correlation with m33's scale {rho:+.2f}). The "
+                  "governor measures the hull's shortfall from the heading's lag behind the path while it speeds up and "
+                  "slows the path's clock to match, so that braking asks the same share of the authority.", ""]
+    return lines
