@@ -84,8 +84,9 @@ def _current(out_dir: Path, rows):
     return rows["case"].isin(keys).to_numpy() if len(rows) else np.ones(0, dtype=bool)
 
 
-def read_rows(out_dir: Path):
+def read_rows(out_dir: Path | str):
     """The rows of the campaign's current cases, the last one of each (results.parquet and the parts)."""
+    out_dir = Path(out_dir)
     rows = _all_rows(out_dir)
     return rows[_current(out_dir, rows)].reset_index(drop=True) if len(rows) else rows
 
