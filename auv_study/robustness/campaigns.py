@@ -27,6 +27,9 @@ RUNS = {"envelope": tuple(CONTROLLERS), "uncertainty": ("smc-ca", "smc-ca-planne
 # Each envelope kind's disturbance (the plant's 1 N.m, 8 s sine, or none) and the file of its bounds.
 ENVELOPES = {"envelope": (True, "bounds.csv"), "envelope-calm": (False, "bounds-calm.csv")}
 KINDS = tuple(RUNS)
+# Campaigns that compare laws in one file (a factor with "components": which FMUs fill the loop);
+# a new law is a level of these files, and the page's "Laws compared" takes it.
+COMPARISONS = {"envelope": "envelope-laws", "uncertainty": "uncertainty-laws"}
 TARGETS = {  # issue 17, for the recommended controller
     "s3_ratio": 1.03, "s3_overshoot_pct": 1.0,
     "envelope_median_ratio": 1.05, "envelope_worst_ratio": 1.20, "envelope_overshoot_pct": 2.0,
@@ -61,6 +64,13 @@ def run(out: Path, workers: int | None = None, scheduler: str | None = None, kin
             campaigns.run(campaign, out / f"{kind}-{c}", workers=workers, scheduler=scheduler, resume=True,
                           progress=progress, announce=announce)
             announce(f"{kind}-{c}: {time.monotonic() - started:.0f} s")
+    for kind, name in COMPARISONS.items():
+        if kind in kinds:
+            started = time.monotonic()
+            campaign = campaigns.load(folder / f"{name}.json")
+            campaigns.run(campaign, out / name, workers=workers, scheduler=scheduler, resume=True,
+                          progress=progress, announce=announce)
+            announce(f"{name}: {time.monotonic() - started:.0f} s")
     for kind in ENVELOPES:
         if kind in kinds:
             started = time.monotonic()

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .campaigns import BEST, CONTROLLERS, DOC, ENVELOPES, TARGETS, envelope_grid
+from .campaigns import BEST, CONTROLLERS, DOC, ENVELOPES, TARGETS, envelope_bounds, envelope_grid
 from .envelope_page import calm_section, envelope_section
+from .laws_page import laws_section
 from .results import (authority, best_planner, envelope_table, failed, monte_carlo_stats, nominal_case,
                       nominal_system, path_band_entry, percentile, rows, stop_on_target_ratio, uncertainty_rows)
 from .text import _f
@@ -40,6 +41,7 @@ def write(out: Path, doc: Path = DOC, figures: Path | None = None) -> Path:
     body = envelope_section(env, present, speeds, steps, step_time, save, plt)
     body += uncertainty_section(out, present, save, plt, figures)
     body += margin_section(out, save, plt)
+    body += laws_section(out, envelope_bounds(out), save, plt, speeds, steps)
     try:
         calm = envelope_table(out, "envelope-calm")
     except FileNotFoundError:

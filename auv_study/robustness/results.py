@@ -222,3 +222,32 @@ def sensitivity(loaded: dict, design: dict, factors: list) -> dict:
         except ValueError as err:
             out[c] = str(err)
     return out
+
+
+@dataclass
+class Laws:
+    """A comparison campaign's rows with the factor that names the law, its levels in the file's
+    order, and each level's system (for the nominal case)."""
+    factor: str
+    label: str
+    levels: list
+    rows: object
+    systems: dict
+
+
+def laws(out: Path, name: str) -> Laws | None:
+    """The results of the comparison campaign ``name`` (campaigns.COMPARISONS), or None."""
+    from orchestrator import campaigns
+    folder = out / name
+    if not (folder / "results.parquet").is_file() and not (folder / "parts").is_dir():
+        return None
+    campaign = campaigns.load(campaign_file(*name.split("-", 1)), check_cases=False, build=False)
+    factor = next(f for f in campaign.factors if f.fills)
+    return Laws(factor=factor.name, label=factor.spec.get("label", factor.name), levels=list(factor.values),
+                rows=campaigns.read_rows(folder).sort_values("index").reset_index(drop=True),
+                systems={level: campaign.systems[f"{factor.name}={level}"] for level in factor.values})
+
+
+def laws_nominal(compared: Laws) -> dict:
+    """level -> its system on the nominal plant: the Monte Carlo's reference point, as nominal_case."""
+    return {level: nominal_of(system) for level, system in compared.systems.items()}
