@@ -189,3 +189,65 @@ def test_the_command_refuses_what_it_cannot_do(tmp_path, capsys):
     assert not (tmp_path / "empty").exists()  # refused without making the folder
     assert main(["robustness", "--controllers", "lqr", "-o", str(tmp_path)]) == 2
     assert "valid are smc-ca" in capsys.readouterr().err
+
+
+# Issue 30's targets for the recommended controller over the documented box: no failure, turn
+# settling p99 at most 1.5 x the nominal turn, turn overshoot p99 at most 3 %. On 48 cases a p99 is
+# their largest value, so the test asks what the targets imply for 48 draws instead: a share of at
+# most 1 % above a p99 makes 3 or more of 48 above it a 1.4 % event (binomial), so at most 2 may be.
+P99_SLOW, P99_OVERSHOOT_PCT, ABOVE_P99_OF_48 = 1.5, 3.0, 2
+
+
+def small_monte_carlo(tmp, set_more=None):
+    """48 seeded Latin-hypercube cases of the documented box (plant scales in [0.7, 1.3], A_d up to
+    2 N.m, T_d in [4, 16] s, any phase) for the recommended controller, with ``set_more`` applied."""
+    doc = json.loads(robustness.campaign_file("uncertainty", robustness.BEST).read_text())
+    tmp.mkdir(parents=True, exist_ok=True)
+    campaign = small_campaign(tmp, "uncertainty", robustness.BEST, design={"type": "lhs", "samples": 48, "seed": 30},
+                              set={**doc["set"], **(set_more or {})})
+    campaigns.run(campaign, tmp / "mc", workers=2, progress=False, announce=lambda *_: None)
+    return campaigns.read_rows(tmp / "mc").sort_values("index").reset_index(drop=True)
+
+
+def measured(r) -> dict:
+    nominal = robustness.nominal_case(robustness.BEST).turn_s
+    turn = r["turn.settling_1deg_s"].to_numpy(dtype=float)
+    return {"cases": len(r), "failures": int(robustness.failed(r).sum()),
+            "slower than 1.5 x nominal": int((~(turn <= P99_SLOW * nominal)).sum()),
+            "overshoot above 3 %": int((r["turn.overshoot_pct"] > P99_OVERSHOOT_PCT).sum())}
+
+
+def within(m: dict) -> bool:
+    return m["cases"] == 48 and m["failures"] == 0 and m["slower than 1.5 x nominal"] <= ABOVE_P99_OF_48 \
+        and m["overshoot above 3 %"] <= ABOVE_P99_OF_48
+
+
+def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tmp_path):
+    """Not the page's text: the targets measured again on 48 cases of the box. And each claimed
+    ingredient matters: without the observer or the governor the same cases miss a target (the
+    mutations the claims must catch; the authority margin's is the next test's)."""
+    m = measured(small_monte_carlo(tmp_path / "as-is"))
+    assert within(m), m
+    for name, change in (("observer off", {"controller.observer_bandwidth": 0.0}),
+                         ("governor off", {"reference.governor_gain": 0.0})):
+        broken = measured(small_monte_carlo(tmp_path / name.replace(" ", "-"), change))
+        assert not within(broken), (name, broken)
+
+
+def test_the_authority_margin_keeps_the_large_slow_turn_within_the_claimed_ratio(tmp_path):
+    """The path asks for k_a = 0.95 of the nominal authority so that the SMC keeps some for the
+    disturbance: at 0.3 m/s a 170 deg turn stays within CLAIMS' 1.25 x its bound; asking for all
+    of it (k_a = 1) it does not (measured 1.32 over the full envelope, the cell it is worst in)."""
+    step_time = robustness.envelope_grid()[2]
+    bound = envelope_bounds.compute([0.3], [170], step_time)[0]["bound_s"]
+    ratio = {}
+    for k_a in (None, 1.0):
+        extra = {} if k_a is None else {"reference.authority_margin": k_a}
+        doc = json.loads(robustness.campaign_file("envelope", robustness.BEST).read_text())
+        campaign = small_campaign(tmp_path, "envelope", robustness.BEST,
+                                  factors={"U": {"values": [0.3]}, "step_deg": {"values": [170]}},
+                                  set={**doc["set"], **extra})
+        out = tmp_path / f"k_a-{k_a}"
+        campaigns.run(campaign, out, workers=1, progress=False, announce=lambda *_: None)
+        ratio[k_a] = float(campaigns.read_rows(out)["step.settling_1deg_s"].iloc[0]) / bound
+    assert ratio[None] <= robustness.CLAIMS["envelope_worst_ratio"] < ratio[1.0], ratio
