@@ -165,7 +165,7 @@ def test_a_python_host_of_the_same_version_without_numpy_finds_the_bundled_one(s
     md = read_model_description(str(folder / "modelDescription.xml"))
     python = Path(sys.base_prefix) / "bin" / f"python{sys.version_info.major}.{sys.version_info.minor}"
     script = (f"mount -t tmpfs none {_quote(sys.prefix)} && exec env -i {_quote(str(python))} -I -S "
-              f"{_quote(str(ROOT / 'components' / 'native' / 'py_host.py'))} {_quote(str(folder))} "
+              f"{_quote(str(ROOT / 'components' / 'fmukit' / 'native' / 'py_host.py'))} {_quote(str(folder))} "
               f"{md.coSimulation.modelIdentifier} {md.guid}")
     if sys.prefix == sys.base_prefix:
         pytest.skip("the tests do not run in a venv: there is no build venv to hide")
