@@ -13,7 +13,8 @@ from fmu_harness import FMU_DIR, ROOT, FmuUnderTest, fmu_path, run_checked
 # thirdparty: checked by a tool nobody here wrote (libcosim, OMSimulator, fmu-manipulation-toolbox,
 # the Foxglove client under node). The quick subset: python -m pytest -m "not slow" (README).
 SLOW_FILES = {"test_wheel.py", "test_out_of_process.py", "test_self_contained.py", "test_remote_workers.py",
-              "test_reproduce.py", "test_robustness.py", "test_campaigns.py", "test_live.py", "test_paper_claims.py",
+              "test_reproduce.py", "test_robustness.py", "test_campaigns.py", "test_campaign_laws.py", "test_live.py",
+              "test_paper_claims.py",
               "test_reliability.py", "test_bound.py", "test_interop.py", "test_c_host.py"}
 THIRD_PARTY_FILES = {"test_interop.py", "test_omsimulator.py"}
 THIRD_PARTY_TESTS = ("test_a_live_client_receives",)  # @foxglove/ws-protocol under node
