@@ -14,7 +14,9 @@ Per FMU:
 - ``exercise``: start values for hosts that take every type (the C host), a livelier case;
 - ``refused``: a parameter and a value its initialization refuses (fmi2Error, named);
 - ``label``: an allocator's suffix in the study's legends (SMC-CA, SMC rudder-only); a controller
-  is named by its name.
+  is named by its name;
+- ``compared``: a controller that the study's laws campaigns compare behind the planned reference
+  (``python ssp/make_scenarios.py`` writes them and its scenario 3 file from this table).
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ class Fmu:
     refused: tuple = ()
     module: str = ""
     label: str = ""     # in the study's legends: an allocator's suffix to its controller's name
+    compared: bool = False  # a controller the study's laws campaigns compare (ssp/make_scenarios.py)
 
     @property
     def module_name(self) -> str:
@@ -41,14 +44,15 @@ class Fmu:
 FMUS = (
     Fmu("Plant", "plant", alone={"delta_cmd": 0.1},
         exercise={"delta_cmd": 0.1, "u_bow_cmd": 0.5, "U_cmd": 0.6}, refused=("T_U", -1.0)),
-    Fmu("SMC", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("lambda", -1.0)),
+    Fmu("SMC", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("lambda", -1.0),
+        compared=True),
     Fmu("Allocator", "allocator", alone={"tau_c": 2.0}, exercise={"tau_c": 3.0, "U": 0.5}, refused=("W", 0.0),
         label="-CA"),
     Fmu("RudderAllocator", "allocator", alone={"tau_c": 1.0}, exercise={"tau_c": 1.0, "U": 0.8},
         refused=("U_min", 0.0), label=" rudder-only"),
     Fmu("PID", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4}, refused=("Kp", -1.0)),
     Fmu("IntegralSMC", "controller", alone={"psi_d": 0.5}, exercise={"psi_d": 0.5, "U": 0.4},
-        refused=("lambda", -1.0)),
+        refused=("lambda", -1.0), compared=True),
     Fmu("Reference", "reference", alone={},
         exercise={"heading_table_deg": "0 30; 4 -60", "use_reference_model": True}, refused=("wn", 0.0)),
 )

@@ -11,13 +11,20 @@ shared structure is written, and a test checks that the committed files are what
 - scenarioN_planned.json    SMC-CA behind the planned reference (the nominal model's fastest turn)
 - scenarioN_best.json       the recommended controller: SMC-CA with the disturbance observer behind
                             the planned reference with its governor (README, docs/robustness.md)
+- scenario3_<law>.json      each other controller the registry marks ``compared``, behind the planned
+                            reference (components/registry.py)
+- campaigns/envelope-laws.json, uncertainty-laws.json: those controllers and the recommended one
+                            compared in one file each (a factor with "components", docs/campaigns.md)
 """
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))  # the checkout's components/, for its registry
+from components import registry  # noqa: E402
 
 SCENARIOS = {
     1: ("Constant reference: psi_d = 30 deg from t = 0", "0 30"),
@@ -208,6 +215,55 @@ def uncertainty(controller: str) -> dict:
     }
 
 
+# The laws compared (docs/robustness.md, "Laws compared"): each controller the registry marks
+# compared, with the QP allocator behind the planned reference, and the recommended controller.
+LAWS_UNCERTAINTY_BASE_POINTS = 32  # Saltelli, crossed with the law: 32 (9 + 2) = 352 plants for every law
+
+
+def law_levels() -> dict:
+    suffix = registry.BY_NAME["Allocator"].label
+    levels = {f"{e.name}{suffix}": {"controller": {"fmu": f"../../fmus/{e.name}.fmu"}}
+              for e in registry.FMUS if e.role == "controller" and e.compared}
+    planned = REFERENCE_MODELS["_planned"]
+    levels["Recommended"] = {
+        "controller": {"fmu": "../../fmus/SMC.fmu", "parameters": VARIANTS["_best"][3]},
+        "reference": {"fmu": "../../fmus/Reference.fmu",
+                      "parameters": {k: v for k, v in REFERENCE_MODELS["_best"].items() if planned.get(k) != v}}}
+    return levels
+
+
+def compared_scenario(entry) -> dict:
+    """Scenario 3 with ``entry``'s controller behind the planned reference."""
+    doc = system(3, "_planned")
+    doc["name"] = f"scenario3_{entry.module_name}"
+    doc["description"] = (f"Scenario 3 ({SCENARIOS[3][0]}); {entry.name}{registry.BY_NAME['Allocator'].label}: "
+                          f"{entry.name} with QP control allocation, behind the planned reference.")
+    controller = next(c for c in doc["components"] if c["name"] == "controller")
+    controller["fmu"], controller["parameters"] = f"../fmus/{entry.name}.fmu", {}
+    doc["output"] = {"mcap": f"runs/{doc['name']}.mcap"}
+    return doc
+
+
+def laws_envelope() -> dict:
+    doc = envelope("smc-ca-planned")
+    doc.update(name="envelope-laws",
+               description="The heading laws compared over the speed envelope in one campaign, each behind the planned "
+                           "reference, and the recommended controller (observer, governed plan); docs/robustness.md.",
+               factors={"law": {"components": law_levels(), "label": "controller"}, **doc["factors"]})
+    return doc
+
+
+def laws_uncertainty() -> dict:
+    doc = uncertainty("smc-ca-planned")
+    doc.update(name="uncertainty-laws",
+               description="The heading laws under the same model errors (paired draws), each behind the planned "
+                           "reference, and the recommended controller; scenario 3's profile, the Monte Carlo box of "
+                           "docs/robustness.md, a Saltelli design crossed with the law.",
+               factors={"law": {"components": law_levels(), "label": "controller"}, **doc["factors"]},
+               design={"type": "saltelli", "samples": LAWS_UNCERTAINTY_BASE_POINTS, "seed": 7, "cross": ["law"]})
+    return doc
+
+
 def files() -> dict[str, str]:
     out = {}
     for n in SCENARIOS:
@@ -222,6 +278,11 @@ def files() -> dict[str, str]:
         out[f"campaigns/envelope-calm-{controller}.json"] = json.dumps(envelope_calm(controller), indent=2) + "\n"
     for controller in MARGIN_CONTROLLERS:
         out[f"campaigns/margin-{controller}.json"] = json.dumps(margin(controller), indent=2) + "\n"
+    for entry in registry.FMUS:
+        if entry.role == "controller" and entry.compared and entry.name != "SMC":  # (SMC's: scenario3_planned)
+            out[f"scenario3_{entry.module_name}.json"] = json.dumps(compared_scenario(entry), indent=2) + "\n"
+    out["campaigns/envelope-laws.json"] = json.dumps(laws_envelope(), indent=2) + "\n"
+    out["campaigns/uncertainty-laws.json"] = json.dumps(laws_uncertainty(), indent=2) + "\n"
     return out
 
 
