@@ -26,6 +26,8 @@ RUNS = {"envelope": tuple(CONTROLLERS), "uncertainty": ("smc-ca", "smc-ca-planne
         "margin": ("smc-ca", "best"), "envelope-calm": ("smc-ca", "smc-ca-planned", "best")}
 # Each envelope kind's disturbance (the plant's 1 N.m, 8 s sine, or none) and the file of its bounds.
 ENVELOPES = {"envelope": (True, "bounds.csv"), "envelope-calm": (False, "bounds-calm.csv")}
+# The envelope whose cells also get the bound of a turn that stops on its target (16 s a cell more).
+STOP_ON_TARGET = ("envelope",)
 KINDS = tuple(RUNS)
 # Campaigns that compare laws in one file (a factor with "components": which FMUs fill the loop);
 # a new law is a level of these files, and the page's "Laws compared" takes it.
@@ -93,4 +95,4 @@ def envelope_bounds(out: Path, processes: int = 1, kind: str = "envelope"):
     disturbance, name = ENVELOPES[kind]
     import pandas as pd
     return pd.DataFrame(eb.load_or_compute(out / name, speeds, steps, step_time, processes=processes,
-                                           disturbance=disturbance))
+                                           disturbance=disturbance, stop_on_target=kind in STOP_ON_TARGET))

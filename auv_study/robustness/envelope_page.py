@@ -33,9 +33,40 @@ def envelope_section(env, present, speeds, steps, step_time, save, plt) -> list[
                      f"{_f(float(part['step.overshoot_pct'].max()), '{:.1f}')} | "
                      f"{int((part['step.overshoot_pct'] > 2.0).sum())} |")
     lines.append("")
+    lines += other_bounds(env, present)
     lines += envelope_actuators(env, present, speeds, steps, save, plt)
     lines += envelope_claims(env, present, speeds)
     return lines
+
+
+def _median(values) -> float:
+    v = np.asarray(values, dtype=float)
+    return float(np.median(np.where(np.isnan(v), np.inf, v)))  # never (NaN from inf / inf) counts as longest
+
+
+def other_bounds(env, present) -> list[str]:
+    """The same settling times against the two other bounds: the turn that stops on its target
+    (never past it, at rest on it at the end of the hold) and the bound without the disturbance,
+    which does not know the disturbance's phase in advance."""
+    have_stop = "stop_ratio" in env and np.isfinite(env["stop_ratio"].to_numpy(dtype=float)).any()
+    have_calm = "calm_ratio" in env
+    if not (have_stop or have_calm):
+        return []
+    lines = ["Against the other bounds: the band bound above may enter the band while still moving and brake "
+             "inside it, and it knows the disturbance's phase in advance. The stop-on-target bound adds \"never "
+             "past the target, at rest on it at the end of the hold\" (`python -m auv_study bound "
+             "--stop-on-target`; its column `stop_bound_s` in robustness/bounds.csv); the calm bound is the "
+             "same problem without the disturbance (robustness/bounds-calm.csv).", "",
+             "| controller | median / band bound | median / stop-on-target bound | worst / stop-on-target | "
+             "median / calm bound | worst / calm |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for c in present:
+        part = env[env["controller"] == c]
+        cols = [_median(part["ratio"])]
+        for col, have in (("stop_ratio", have_stop), ("calm_ratio", have_calm)):
+            v = part[col].to_numpy(dtype=float) if have else np.array([np.nan])
+            cols += [_median(v), float(np.nanmax(np.where(np.isnan(v), np.inf, v)))] if have else [None, None]
+        lines.append(f"| {CONTROLLERS[c]} | " + " | ".join(_f(x, "{:.3f}") for x in cols) + " |")
+    return lines + [""]
 
 
 def calm_section(calm, present) -> list[str]:

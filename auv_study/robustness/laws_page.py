@@ -25,10 +25,11 @@ def laws_section(out: Path, bounds, save, plt, speeds, steps) -> list[str]:
     if envelope is not None:
         env = envelope.rows.merge(bounds, on=["U", "step_deg"], how="left")
         env["ratio"] = env["step.settling_1deg_s"] / env["bound_s"]
+        env["stop_ratio"] = env["step.settling_1deg_s"] / env["stop_bound_s"]
         lines += [f"**The envelope** ({len(env) // len(envelope.levels)} cells per law, with the 1 N·m disturbance, "
                   "each against its cell's bound):", "",
-                  "| law | median settling / bound | worst cell | overshoot max (%) | cells that hold the band | "
-                  "ripple p-p median (°) |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+                  "| law | median settling / bound | worst cell | median / stop-on-target bound | overshoot max (%) | "
+                  "cells that hold the band | ripple p-p median (°) |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
         for level in envelope.levels:
             part = env[env[envelope.factor] == level]
             ratio = np.where(np.isfinite(part["ratio"].to_numpy(dtype=float)), part["ratio"].to_numpy(dtype=float),
@@ -36,6 +37,7 @@ def laws_section(out: Path, bounds, save, plt, speeds, steps) -> list[str]:
             worst = part.iloc[int(np.argmax(ratio))]
             lines.append(f"| {level} | {_f(float(np.median(ratio)), '{:.3f}')} | {_f(float(ratio.max()), '{:.3f}')} "
                          f"({worst['U']:g} m/s, {worst['step_deg']:g}°) | "
+                         f"{_f(float(np.median(np.where(np.isnan(part['stop_ratio']), np.inf, part['stop_ratio']))), '{:.3f}')} | "
                          f"{_f(float(part['step.overshoot_pct'].max()), '{:.1f}')} | "
                          f"{int((part['step.band_held'] == 1.0).sum())} of {len(part)} | "
                          f"{_f(float(part['step.steady_p2p_deg'].median()))} |")

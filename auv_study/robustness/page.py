@@ -118,6 +118,12 @@ def targets_section(env, mc_stats: dict, calm=None) -> list[str]:
              "the end.", "",
              "| target | wanted | measured | met |", "| --- | --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} | {'yes' if ok else '**no**'} |" for a, b, c, ok in rows]
+    calm_bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=False)
+    stop_bound = minimum_settling_time(S3_TURN_RAD, S3_SPEED, disturbance=True, disturbance_time0=WINDOWS["scenario3"][0],
+                                       stop_on_target=True)
+    lines += ["", f"Scenario 3's turn against the other bounds: {s3.turn_s / stop_bound.time_s:.3f} × the bound of a "
+              f"turn that stops on its target ({stop_bound.time_s:.2f} s), {s3.turn_s / calm_bound.time_s:.3f} × the "
+              f"bound without the disturbance ({calm_bound.time_s:.2f} s, which does not know its phase in advance)."]
     return lines + ["", "Why the misses are misses, measured, is in \"What limits it\" below.", ""]
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from components.models.physics import VehicleModel
 
-from .campaigns import BEST, CONTROLLERS, DIVERGED_DEG, campaign_file, envelope_bounds
+from .campaigns import BEST, CONTROLLERS, DIVERGED_DEG, ENVELOPES, campaign_file, envelope_bounds
 
 
 def rows(out: Path, kind: str, controller: str):
@@ -40,6 +40,11 @@ def envelope_table(out: Path, kind: str = "envelope"):
     table = pd.concat(frames, ignore_index=True).merge(bounds, left_on=["U", "step_deg"],
                                                        right_on=["U", "step_deg"], how="left")
     table["ratio"] = table["step.settling_1deg_s"] / table["bound_s"]
+    table["stop_ratio"] = table["step.settling_1deg_s"] / table["stop_bound_s"]  # NaN where not computed
+    if kind == "envelope" and (out / ENVELOPES["envelope-calm"][1]).is_file():  # the calm bound beside it
+        calm = envelope_bounds(out, kind="envelope-calm")[["U", "step_deg", "bound_s"]]
+        table = table.merge(calm.rename(columns={"bound_s": "calm_bound_s"}), on=["U", "step_deg"], how="left")
+        table["calm_ratio"] = table["step.settling_1deg_s"] / table["calm_bound_s"]
     return table
 
 

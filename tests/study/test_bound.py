@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 
 import orchestrator
 from auv_study.bound import minimum_settling_time
@@ -75,3 +76,22 @@ def test_stopping_on_the_target_costs_a_few_percent_of_the_band_bound_and_never_
     assert 1.0 < stop.time_s / band.time_s < 1.06, (stop.time_s, band.time_s)  # 1.022 measured
     assert max(stop.psi) <= STEP + 1e-7 and abs(stop.psi[-1] - STEP) < 1e-7
     assert max(band.psi) > STEP  # the band bound uses the band's far half: it passes the target
+
+
+def test_a_cached_envelope_table_gets_its_stop_on_target_bounds_without_its_band_bounds_recomputed(tmp_path):
+    """bounds.csv from before the stop-on-target column: the band bound is kept as written (99 s
+    here, which no solve would give) and the stop-on-target bound is added; being the same problem
+    with two more constraints, it is at least the band bound a solve gives."""
+    import csv
+    from auv_study import envelope_bounds
+    cached = tmp_path / "bounds.csv"
+    with cached.open("w", newline="") as f:
+        w = csv.DictWriter(f, ["U", "step_deg", "bound_s", "bang_bang_s", "status"])
+        w.writeheader()
+        w.writerow({"U": 0.8, "step_deg": 45.0, "bound_s": 99.0, "bang_bang_s": 1.0, "status": "solved"})
+    rows = envelope_bounds.load_or_compute(cached, [0.8], [45], 0.01, stop_on_target=True)
+    assert rows[0]["bound_s"] == 99.0
+    band = envelope_bounds.compute([0.8], [45], 0.01)[0]["bound_s"]
+    assert band <= rows[0]["stop_bound_s"] <= 1.1 * band, (band, rows[0]["stop_bound_s"])
+    again = envelope_bounds.load_or_compute(cached, [0.8], [45], 0.01, stop_on_target=True)  # now from the file
+    assert again[0]["stop_bound_s"] == pytest.approx(rows[0]["stop_bound_s"], rel=1e-12)
