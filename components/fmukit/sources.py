@@ -10,8 +10,29 @@ one, so that what the project's top level imports (its registry, its builders) s
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 from pathlib import Path
+
+
+def _stat_key(path: Path) -> tuple:
+    st = path.stat()
+    return str(path), st.st_mtime_ns, st.st_size
+
+
+# A builder asks about every FMU at each run, and the FMUs share most files: each file is read and
+# parsed once per version of it (its path, mtime and size), not once per FMU.
+@functools.lru_cache(maxsize=512)
+def _relative_imports(path: str, mtime_ns: int, size: int) -> tuple:
+    """(level, module, names) of each relative import in the file, at any depth."""
+    return tuple((node.level, node.module, tuple(a.name for a in node.names))
+                 for node in ast.walk(ast.parse(Path(path).read_text(), path))
+                 if isinstance(node, ast.ImportFrom) and node.level > 0)
+
+
+@functools.lru_cache(maxsize=512)
+def _content(path: str, mtime_ns: int, size: int) -> bytes:
+    return Path(path).read_bytes()
 
 
 def _resolve(package_dir: Path, dotted: str) -> Path | None:
@@ -48,15 +69,13 @@ def module_files(package_dir: Path, module: str) -> list[Path]:
         package = parts if path.name == "__init__.py" else parts[:-1]
         for depth in range(1, len(package) + 1):
             todo.append(package_dir.joinpath(*package[:depth], "__init__.py"))
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if not isinstance(node, ast.ImportFrom) or node.level == 0:
-                continue
-            if node.level - 1 > len(package):
-                raise ImportError(f"{path}: 'from {'.' * node.level}{node.module or ''}' leaves the package")
-            base = package[:len(package) - (node.level - 1)]
-            target = ".".join(base + ([node.module] if node.module else []))
-            for alias in node.names:  # "from . import x": x may be a module
-                sub = _resolve(package_dir, f"{target}.{alias.name}" if target else alias.name)
+        for level, module, names in _relative_imports(*_stat_key(path)):
+            if level - 1 > len(package):
+                raise ImportError(f"{path}: 'from {'.' * level}{module or ''}' leaves the package")
+            base = package[:len(package) - (level - 1)]
+            target = ".".join(base + ([module] if module else []))
+            for name in names:  # "from . import x": x may be a module
+                sub = _resolve(package_dir, f"{target}.{name}" if target else name)
                 if sub is not None:
                     todo.append(sub)
             found = _resolve(package_dir, target)
@@ -69,5 +88,5 @@ def files_digest(files, root: Path, salt: str = "") -> str:
     """sha256 of ``salt`` and each file's path (relative to ``root``) and bytes."""
     h = hashlib.sha256(salt.encode() + b"\n")
     for path in sorted(files):
-        h.update(str(Path(path).relative_to(root)).encode() + b"\0" + Path(path).read_bytes() + b"\0")
+        h.update(str(Path(path).relative_to(root)).encode() + b"\0" + _content(*_stat_key(Path(path))) + b"\0")
     return h.hexdigest()
