@@ -33,11 +33,11 @@ def sobol_indices(design: dict, factor_names: list[str], rows, metric: str) -> d
     second = bool(design.get("second_order", False))
     expected = design["samples"] * (2 * d + 2 if second else d + 2)
     ordered = rows.sort_values("index")
-    # a crossed design's rows of one value: every point's case of that value, in index order
-    step = len(ordered) and (int(ordered["index"].iloc[-1]) - int(ordered["index"].iloc[0])) // max(len(ordered) - 1, 1)
-    in_order = (list(ordered["index"]) == list(range(expected)) if not design.get("cross") else
-                len(ordered) == expected and bool((np.diff(ordered["index"].to_numpy()) == step).all()))
-    if len(ordered) != expected or not in_order:
+    index = ordered["index"].to_numpy()
+    # a crossed design's rows of one value: every point's case of that value, evenly spaced
+    in_order = len(index) == expected and (len(np.unique(np.diff(index))) <= 1 if design.get("cross")
+                                           else bool((index == np.arange(expected)).all()))
+    if not in_order:
         raise ValueError(f"a saltelli design of {design['samples']} base points needs all {expected} cases in "
                          f"order; the results hold {len(ordered)} (run the campaign to completion, --resume)")
     y, replaced = completed(ordered[metric].to_numpy(dtype=float))
