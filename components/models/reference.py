@@ -167,7 +167,8 @@ class PlannedReference:
             psi_now = self.path.at(self.clock)[0] if self.path else self.psi
             distance = ssa(target - psi_now)  # the short way round
             self.path = PlannedPath(psi_now, distance, plan(distance, p, self.U))
-            self.start, self.target = t, target
+            # the target is new at t + h, the time of this step's outputs: the path starts there
+            self.start, self.target = t + h, target
             self.clock, self.rate = 0.0, 1.0
             self.lead = actuator_lag(p, self.U)
         if self.path is None:
