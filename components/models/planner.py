@@ -17,7 +17,7 @@ import bisect
 from dataclasses import dataclass, field
 
 from .parameters import GT0, check_ranges, parameter
-from .physics import VehicleModel, clip
+from .physics import VehicleModel, bang_bang_time, clip
 
 @dataclass
 class PlannerParameters:
@@ -25,6 +25,10 @@ class PlannerParameters:
                                                   "demands", min=1e-3, max=1.0)
     jerk_margin: float = parameter(0.6, "1", "planned: share of the actuators' moment slew rate the path demands",
                                    min=1e-3, max=1.0)
+    jerk_margin_long: float = parameter(0.0, "1", "planned: the jerk margin of a turn that holds its moment at the "
+                                                  "authority (bang-bang time >= 7 slew times), blended from "
+                                                  "jerk_margin at 5 or fewer; 0: jerk_margin for every turn",
+                                        min=0.0, max=1.0)
     T_U_hat: float = parameter(1.0, "s", "planned: nominal surge lag, predicting the speed from U_cmd", **GT0)
     T_delta_hat: float = parameter(0.1, "s", "planned: nominal rudder lag (the feed-forward's lead)", **GT0)
     T_bow_hat: float = parameter(0.2, "s", "planned: nominal bow thruster lag (the feed-forward's lead)", **GT0)
@@ -87,11 +91,32 @@ def turn(switch: float, moment: float, slew: float, m: VehicleModel, U: float, r
     return x, rows
 
 
+# A turn shorter than SLEW_ONLY slew times (its bang-bang time over the time the moment takes to
+# slew to the authority) is all slew, with no hold at the authority in which the loop can recover
+# what the actuators' lag rounds off each corner: it takes jerk_margin. From HOLDING slew times on
+# it takes jerk_margin_long (docs/robustness.md, "Margins per manoeuvre").
+SLEW_ONLY, HOLDING = 5.0, 7.0
+
+
+def jerk_margin(p: PlannerParameters, distance: float, U: float) -> float:
+    """The jerk margin of the turn by |distance| (rad) at speed U, from the nominal model alone."""
+    if p.jerk_margin_long <= 0.0:
+        return p.jerk_margin
+    m = p.model
+    moment = p.authority_margin * m.tau_max(U)
+    slew = m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max
+    if moment <= 0.0 or slew <= 0.0:
+        return p.jerk_margin
+    slew_times = bang_bang_time(m.m33, distance, moment) / (moment / slew)
+    w = min(1.0, max(0.0, (slew_times - SLEW_ONLY) / (HOLDING - SLEW_ONLY)))
+    return p.jerk_margin + w * (p.jerk_margin_long - p.jerk_margin)
+
+
 def plan(distance: float, p: PlannerParameters, U: float):
     """The path rows (t, psi, r, accel) of the turn by |distance| (rad) at speed U, from psi = 0."""
     m = p.model
     moment = p.authority_margin * m.tau_max(U)
-    slew = p.jerk_margin * (m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max)
+    slew = jerk_margin(p, distance, U) * (m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max)
     d = abs(distance)
     if moment <= 0.0 or slew <= 0.0 or d == 0.0:
         return [(0.0, 0.0, 0.0, 0.0)]
