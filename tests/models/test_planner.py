@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from components.models.physics import VehicleModel
-from components.models.planner import PlannedPath, PlannerParameters, plan
+from components.models.planner import PlannedPath, PlannerParameters, jerk_margin, plan
 from fmu_harness import FmuUnderTest, fmu_path
 
 STEP = math.radians(90.0)
@@ -75,6 +75,52 @@ def test_reference_fmu_follows_the_planned_turn_and_replans_when_the_target_move
     # the planned turn's duration, as planned on its own
     moving = t[(t > 1.0) & (t < 20.0) & (np.abs(psi - STEP) > 1e-9)]
     assert moving[-1] - 1.0 == pytest.approx(plan(STEP, PlannerParameters(), 0.4)[-1][0], abs=0.02)
+
+
+def test_the_path_starts_at_the_step_its_target_changes():
+    """The target moves at 1 s; the outputs at 1 s + k h are the path planned on its own at k h:
+    at rest at 1 s, not one step into the turn (issue 30)."""
+    ref = FmuUnderTest(fmu_path("Reference"), heading_table_deg="0 0; 1 90", speed_table="0 0.4",
+                       use_reference_model=True, reference_model="planned")
+    ref.initialize()
+    rows = ref.run(3.0, 0.01, ("psi_d", "psi_d_dot"))
+    ref.close()
+    path = PlannedPath(0.0, STEP, plan(STEP, PlannerParameters(), 0.4))
+    at_change = next(r for r in rows if abs(r["t"] - 1.0) < 1e-9)
+    assert at_change["psi_d"] == 0.0 and at_change["psi_d_dot"] == 0.0
+    for r in rows:
+        if r["t"] >= 1.0 - 1e-9:
+            psi, rate, _ = path.at(r["t"] - 1.0)
+            assert r["psi_d"] == pytest.approx(psi, abs=1e-9) and r["psi_d_dot"] == pytest.approx(rate, abs=1e-9), r["t"]
+
+
+def path_slew(distance, params, U):
+    """The largest slew of the moment the path asks, damping included (row k holds the moment over
+    the step from t[k] to t[k + 1]; the last two rows, the partial step to rest and rest, are left out)."""
+    m = params.model
+    t, psi, r, a = path_arrays(distance, params, U)
+    moment = m.m33 * a + np.array([m.d33(U, x) * x for x in r])
+    return np.max(np.abs(np.diff(moment))[:-2] / np.diff(t)[1:-1])
+
+
+def test_a_turn_that_is_all_slew_keeps_the_short_jerk_margin_and_a_long_one_takes_the_long_one():
+    p = PlannerParameters(jerk_margin=0.6, jerk_margin_long=0.9)
+    m, U = p.model, 0.4
+    full = m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max
+    moment = p.authority_margin * m.tau_max(U)
+
+    def slew_times(step_deg):  # the turn's bang-bang time over the time its moment takes to slew
+        return 2.0 * math.sqrt(m.m33 * math.radians(step_deg) / moment) / (moment / full)
+    assert slew_times(10) < 5.0 < slew_times(20) < 7.0 < slew_times(90)
+    assert path_slew(math.radians(10), p, U) == pytest.approx(0.6 * full, rel=0.02)
+    assert path_slew(math.radians(90), p, U) == pytest.approx(0.9 * full, rel=0.02)
+    between = 0.6 + 0.3 * (slew_times(20) - 5.0) / 2.0
+    assert jerk_margin(p, math.radians(20), U) == pytest.approx(between, rel=1e-12)
+    assert path_slew(math.radians(20), p, U) == pytest.approx(between * full, rel=0.02)
+    # jerk_margin_long = 0: every turn takes jerk_margin, the path of the uniform planner
+    uniform = PlannerParameters(jerk_margin=0.6)
+    assert plan(STEP, uniform, U) == plan(STEP, PlannerParameters(jerk_margin=0.6, jerk_margin_long=0.0), U)
+    assert path_slew(STEP, uniform, U) == pytest.approx(0.6 * full, rel=0.02)
 
 
 def run_governed(lag_rad: float, gain: float = 10.0, steps: int = 600, h: float = 0.01):
