@@ -274,8 +274,28 @@ def _run(campaign, out_dir: Path, workers, scheduler, progress, announce) -> dic
     return summary
 
 
+HEARTBEAT_AT_CLOSE = "Failed to communicate with scheduler during heartbeat"
+
+
+class _HeartbeatAtClose:
+    """Drops the one record a worker logs, with a traceback, when its heartbeat meets the scheduler
+    already closed by our own shutdown (dask/distributed#7105, a race that loses nothing)."""
+
+    def filter(self, record) -> bool:
+        return not str(record.msg).startswith(HEARTBEAT_AT_CLOSE)
+
+
+def _quiet_heartbeat_at_close() -> None:
+    import logging
+    worker_log = logging.getLogger("distributed.worker")
+    if not any(isinstance(f, _HeartbeatAtClose) for f in worker_log.filters):
+        worker_log.addFilter(_HeartbeatAtClose())
+
+
 def _close(client, cluster) -> None:
     try:
+        if cluster is not None:  # our own LocalCluster: its workers are about to lose the scheduler
+            client.run(_quiet_heartbeat_at_close)
         client.close()
         if cluster is not None:
             cluster.close()

@@ -338,3 +338,31 @@ def test_resume_after_the_file_changed_keeps_only_the_current_cases(tmp_path):
     rows = campaigns.read_rows(out)
     assert sorted(rows["U"]) == [0.3, 0.7] and len(pd.read_parquet(out / "results.parquet")) == 2
     assert list(pd.read_parquet(out / "superseded.parquet")["U"]) == [0.6]
+
+
+def test_the_heartbeat_record_of_our_own_shutdown_is_dropped_and_every_other_record_kept():
+    """dask/distributed#7105: a worker whose heartbeat meets the scheduler our shutdown already
+    closed logs an ERROR with a traceback. Before closing its own LocalCluster the runner installs,
+    on each worker, a filter that drops that record alone."""
+    import logging
+    from orchestrator.campaigns import runner
+    log = logging.getLogger("distributed.worker")
+    kept = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            kept.append(record.getMessage())
+    handler, before = Keep(level=logging.DEBUG), list(log.filters)
+    log.addHandler(handler)
+    try:
+        runner._quiet_heartbeat_at_close()
+        runner._quiet_heartbeat_at_close()  # twice, one filter
+        assert len(log.filters) == len(before) + 1
+        log.error("Failed to communicate with scheduler during heartbeat.")
+        log.error("Unexpected exception during heartbeat. Closing worker.")
+        log.warning("Scheduler was unaware of this worker; shutting down.")
+    finally:
+        log.removeHandler(handler)
+        log.filters[:] = before
+    assert kept == ["Unexpected exception during heartbeat. Closing worker.",
+                    "Scheduler was unaware of this worker; shutting down."]
