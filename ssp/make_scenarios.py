@@ -56,7 +56,7 @@ REFERENCE_MODELS = {
     "_refmodel": {"use_reference_model": True, "wn": 2.0, "rate_max": 0.32, "accel_max": 0.25},
     "_planned": {"use_reference_model": True, "reference_model": "planned"},
     "_best": {"use_reference_model": True, "reference_model": "planned", "authority_margin": 0.95,
-              "jerk_margin_long": 0.68, "governor_gain": 10.0},
+              "governor_gain": 10.0},
 }
 
 
