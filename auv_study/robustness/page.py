@@ -134,25 +134,35 @@ def limits_section(env, out: Path) -> list[str]:
     if not len(part):
         return []
     chosen = best_planner()
-    free = replace(chosen, authority_margin=1.0, jerk_margin=1.0)
+    free = replace(chosen, authority_margin=1.0, jerk_margin=1.0, jerk_margin_long=0.0)
     path = np.array([path_band_entry(r.step_deg, r.U, chosen) / r.bound_s for r in part.itertuples()])
     ideal = np.array([path_band_entry(r.step_deg, r.U, free) / r.bound_s for r in part.itertuples()])
     aim = np.array([stop_on_target_ratio(r.step_deg) for r in part.itertuples()])
     loop = part["ratio"].to_numpy(dtype=float)
+    margins = (f"k_a = {chosen.authority_margin:g} and k_j = {chosen.jerk_margin:g}"
+               + (f" for a turn that is all slew to {chosen.jerk_margin_long:g} for one that holds the authority"
+                  if chosen.jerk_margin_long else ""))
+    stop = (part["stop_bound_s"] / part["bound_s"]).to_numpy(dtype=float) if "stop_bound_s" in part else np.array([])
+    stop = stop[np.isfinite(stop)]
+    stop_cost = (f"Stopping on the target itself costs little: the bound of a turn that never passes its target and "
+                 f"ends at rest on it is {stop.min():.3f}-{stop.max():.3f} × the band bound (median "
+                 f"{np.median(stop):.3f}). " if len(stop) else "")
+    held = [chosen.model.tau_max(U) for U in (0.4, 0.6, 0.8, 1.0)]
+    authority_range = f"{min(held):.1f}-{max(held):.1f} N·m"
     lines = ["### What limits it", "",
-             f"- **Stopping on the target, and the margins: the controller's choice, not the physics.** The bound "
-             f"may stop anywhere in the band, so it brakes inside it and ends at the band's far edge; a turn that stops "
-             f"on its target enters the band later by itself: for an ideal double integrator by "
-             f"{aim.min():.3f}-{aim.max():.3f} × (median {np.median(aim):.3f}; the most for the 10° steps). The planned "
-             f"path alone, before any closed loop, enters the band at a median {np.median(path):.3f} × the bound "
-             f"(worst {path.max():.3f}) with its margins k_a = {chosen.authority_margin:g}, k_j = {chosen.jerk_margin:g}; "
-             f"with none (k_a = k_j = 1) it would be {np.median(ideal):.3f} × (the rest: stopping on the target and the "
+             f"- **Stopping on the target, and the margins.** The bound may stop anywhere in the band, so it brakes "
+             f"inside it and ends at the band's far edge; a turn that stops on its target enters the band later by "
+             f"itself: for an ideal double integrator by {aim.min():.3f}-{aim.max():.3f} × (median {np.median(aim):.3f}; "
+             f"the most for the 10° steps). The planned path alone, before any closed loop, enters the band at a "
+             f"median {np.median(path):.3f} × the bound (worst {path.max():.3f}) with its margins, {margins}; with "
+             f"none (k_a = k_j = 1) it would be {np.median(ideal):.3f} × (the rest: stopping on the target and the "
              f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. "
-             "Stopping on the target itself costs little: the bound of a turn that never passes its target and "
-             "ends at rest on it (`python -m auv_study bound --stop-on-target`) is 1.022 × the band bound for 90° at "
-             "0.4 m/s and 1.020 × at 0.8 m/s. Most of the gap is the uniform margins: k_j above 0.6 was measured to "
-             "overshoot the small steps (32 % on 10° at 1.6 m/s with k_j = 0.8), k_a above 0.95 leaves the SMC "
-             "nothing for the disturbance; margins chosen per manoeuvre are the way on.", ""]
+             + stop_cost +
+             "The rest is the margins, and the loop needs them: picked per cell after the fact from 21 uniform "
+             "pairs they reach neither the median nor the worst cell's target (\"Margins per manoeuvre\" above). "
+             "The 10° steps are held back by the actuators' lag, which a turn that is all slew cannot make up; the "
+             f"large turns at 0.4-1.0 m/s by the disturbance, 1 N·m against {authority_range} of authority there, "
+             f"which braking at k_a = {chosen.authority_margin:g} cannot answer.", ""]
     r = rows(out, "uncertainty", BEST)
     if r is not None and len(r) and "turn.band_held" in r:
         fail = failed(r)

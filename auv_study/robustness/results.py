@@ -150,10 +150,12 @@ def path_band_entry(step_deg: float, U: float, params) -> float:
 def best_planner():
     """The planner's parameters of the recommended controller, as its scenario file sets them."""
     import json
+    from dataclasses import fields
     from components.models.planner import PlannerParameters
     doc = json.loads(nominal_system(BEST).read_text())
     ref = next(c for c in doc["components"] if c["name"] == "reference")["parameters"]
-    return PlannerParameters(**{k: v for k, v in ref.items() if k in ("authority_margin", "jerk_margin")})
+    names = {f.name for f in fields(PlannerParameters)} - {"model"}  # the model is the nominal one
+    return PlannerParameters(**{k: v for k, v in ref.items() if k in names})
 
 
 def uncertainty_rows(out: Path, controllers) -> dict:
