@@ -10,6 +10,10 @@ nominal damping d33_hat(U, r) r is in the path: it costs rate while turning and 
 
 The path is tabulated at plan time; the feed-forward acceleration is read ``lead`` seconds ahead,
 the nominal actuators' lag, so that the moment arrives when the path needs it.
+
+``jerk_margin_long`` > 0 takes the jerk margin per turn: ``jerk_margin`` for a turn that is all slew,
+``jerk_margin_long`` for one that holds the authority. It is off by default and in the recommended
+controller, whose Monte Carlo tail it lengthens (docs/robustness.md, "Margins per manoeuvre").
 """
 from __future__ import annotations
 
