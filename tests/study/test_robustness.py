@@ -225,7 +225,8 @@ def within(m: dict) -> bool:
 def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tmp_path):
     """Not the page's text: the targets measured again on 48 cases of the box. And each claimed
     ingredient matters: without the observer or the governor the same cases miss a target (the
-    mutations the claims must catch; the authority margin's is the next test's)."""
+    mutations the claims must catch. k_a = 1 no longer is one since the path's clock fix: 0 failures,
+    1 and 1 cases above, measured on these 48)."""
     m = measured(small_monte_carlo(tmp_path / "as-is"))
     assert within(m), m
     for name, change in (("observer off", {"controller.observer_bandwidth": 0.0}),
@@ -234,20 +235,16 @@ def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tm
         assert not within(broken), (name, broken)
 
 
-def test_the_authority_margin_keeps_the_large_slow_turn_within_the_claimed_ratio(tmp_path):
-    """The path asks for k_a = 0.95 of the nominal authority so that the SMC keeps some for the
-    disturbance: at 0.3 m/s a 170 deg turn stays within CLAIMS' 1.25 x its bound; asking for all
-    of it (k_a = 1) it does not (measured 1.32 over the full envelope, the cell it is worst in)."""
+def test_the_large_slow_turn_stays_within_the_claimed_worst_ratio(tmp_path):
+    """At 0.3 m/s a 170 deg turn, where the damping and the disturbance weigh most, stays within
+    CLAIMS' 1.25 x its bound. (Asking for all of the authority, k_a = 1, went over it, 1.32, while
+    the path started one step early; since the clock fix it is 1.21 here and the envelope's worst
+    cell 1.247 either way, so k_a = 1 is no longer a mutation this cell catches: docs/robustness.md,
+    "Margins per manoeuvre".)"""
     step_time = robustness.envelope_grid()[2]
     bound = envelope_bounds.compute([0.3], [170], step_time)[0]["bound_s"]
-    ratio = {}
-    for k_a in (None, 1.0):
-        extra = {} if k_a is None else {"reference.authority_margin": k_a}
-        doc = json.loads(robustness.campaign_file("envelope", robustness.BEST).read_text())
-        campaign = small_campaign(tmp_path, "envelope", robustness.BEST,
-                                  factors={"U": {"values": [0.3]}, "step_deg": {"values": [170]}},
-                                  set={**doc["set"], **extra})
-        out = tmp_path / f"k_a-{k_a}"
-        campaigns.run(campaign, out, workers=1, progress=False, announce=lambda *_: None)
-        ratio[k_a] = float(campaigns.read_rows(out)["step.settling_1deg_s"].iloc[0]) / bound
-    assert ratio[None] <= robustness.CLAIMS["envelope_worst_ratio"] < ratio[1.0], ratio
+    campaign = small_campaign(tmp_path, "envelope", robustness.BEST,
+                              factors={"U": {"values": [0.3]}, "step_deg": {"values": [170]}})
+    campaigns.run(campaign, tmp_path / "run", workers=1, progress=False, announce=lambda *_: None)
+    ratio = float(campaigns.read_rows(tmp_path / "run")["step.settling_1deg_s"].iloc[0]) / bound
+    assert ratio <= robustness.CLAIMS["envelope_worst_ratio"], ratio
