@@ -15,6 +15,7 @@ can take the controller (docs/robustness.md, "Margins per manoeuvre"). About 4 m
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -26,7 +27,6 @@ sys.path.insert(0, str(ROOT))
 AUTHORITY_MARGINS = (0.9, 0.95, 1.0)
 JERK_MARGINS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 OVERSHOOT_MAX_PCT = 2.0
-STEP_TIME = 0.01  # s: when the envelope's heading steps, where its metric's window starts
 _SYSTEM, _CASES = None, None
 
 
@@ -42,10 +42,10 @@ def _cell(job) -> dict:
     import orchestrator
     from auv_study.campaign_metrics import NEEDED
     from auv_study.metrics import result_metrics
-    index, setting, extra = job
+    index, setting, extra, after = job
     case = _CASES[index]
     result = orchestrator.simulate(_SYSTEM, parameters={**case.parameters, **extra}, output=None, record=NEEDED)
-    step = result_metrics(result, (STEP_TIME, float(result.time[-1])))
+    step = result_metrics(result, (after, float(result.time[-1])))
     return {"setting": setting, "U": case.factors["U"], "step_deg": case.factors["step_deg"],
             "settling_s": step.settling_1deg_s, "overshoot_pct": step.overshoot_pct, "band_held": step.band_held}
 
@@ -71,7 +71,8 @@ def main(argv=None) -> int:
     path = ROOT / "ssp" / "campaigns" / f"{kind}-best.json"
     bounds = pd.read_csv(ROOT / "docs" / "robustness" / ("bounds-calm.csv" if args.calm else "bounds.csv"))
     cases = campaigns.load(path, check_cases=False).cases
-    jobs = [(k.index, name, extra) for name, extra in settings().items() for k in cases]
+    after = json.loads(path.read_text())["metrics"][0]["after"]  # the step's time: the campaign's own window
+    jobs = [(k.index, name, extra, after) for name, extra in settings().items() for k in cases]
     started = time.monotonic()
     with ProcessPoolExecutor(args.workers, initializer=_start, initargs=(str(path),)) as pool:
         r = pd.DataFrame(list(pool.map(_cell, jobs, chunksize=8)))

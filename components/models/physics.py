@@ -86,6 +86,10 @@ class VehicleModel:
         """Largest yaw moment both actuators give together at speed U (N.m)."""
         return self.b_rudder(U) * self.delta_max + self.b_bow(U) * self.u_bow_max
 
+    def tau_rate_max(self, U: float) -> float:
+        """Fastest slew of that moment the actuators' rate limits allow at speed U (N.m/s)."""
+        return self.b_rudder(U) * self.delta_rate_max + self.b_bow(U) * self.u_bow_rate_max
+
     def validate(self) -> None:
         check_ranges(self)
 

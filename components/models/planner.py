@@ -108,7 +108,7 @@ def jerk_margin(p: PlannerParameters, distance: float, U: float) -> float:
         return p.jerk_margin
     m = p.model
     moment = p.authority_margin * m.tau_max(U)
-    slew = m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max
+    slew = m.tau_rate_max(U)
     if moment <= 0.0 or slew <= 0.0:
         return p.jerk_margin
     slew_times = bang_bang_time(m.m33, distance, moment) / (moment / slew)
@@ -120,7 +120,7 @@ def plan(distance: float, p: PlannerParameters, U: float):
     """The path rows (t, psi, r, accel) of the turn by |distance| (rad) at speed U, from psi = 0."""
     m = p.model
     moment = p.authority_margin * m.tau_max(U)
-    slew = jerk_margin(p, distance, U) * (m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max)
+    slew = jerk_margin(p, distance, U) * m.tau_rate_max(U)
     d = abs(distance)
     if moment <= 0.0 or slew <= 0.0 or d == 0.0:
         return [(0.0, 0.0, 0.0, 0.0)]
