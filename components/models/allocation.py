@@ -8,10 +8,19 @@ QP allocator (docs/physics-corrections.md), in commands normalised by their ampl
 B_n = [b_rudder(U) delta_max, b_bow(U) u_bow_max] (N.m at full deflection). The box is never empty:
 x_prev is clipped into the amplitude box before the rate box is built around it. Solved with piqp.
 
+With ``lag_compensation`` the same QP allocates where the actuators will *be* at the end of the step,
+not what they are told: x is then the actuators' positions, boxed by what a first-order lag with a
+limited slew rate (the plant's actuators, docs/physics-corrections.md) can reach in h from where
+they are, and the command sent is the one that takes the nominal lagged actuator there
+(``command_reaching``). The moment then follows tau_c within a step, as fast as the rate limits
+allow, instead of one lag (0.1 s rudder, 0.2 s bow) late; the positions are the allocator's own
+prediction on its nominal lags (docs/robustness.md, "The lag-compensating allocator").
+
 RudderOnlyAllocator (RudderAllocator.fmu) is the paper's "without CA" baseline: all of tau_c on the rudder.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from .parameters import GT0, check_ranges, parameter
@@ -32,6 +41,10 @@ class AllocatorParameters:
     Q_rudder: float = parameter(1.0, "1", "Weight of the normalised rudder command delta/delta_max",
                                 min=Q_MIN, max=1e6)
     Q_bow: float = parameter(1.0, "1", "Weight of the normalised bow command u_bow/u_bow_max", min=Q_MIN, max=1e6)
+    lag_compensation: bool = parameter(False, None, "Allocate the actuators' positions at the end of the step, "
+                                                    "and command what brings the nominal lagged actuators there")
+    T_delta_hat: float = parameter(0.1, "s", "Lag compensation: nominal rudder lag", **GT0)
+    T_bow_hat: float = parameter(0.2, "s", "Lag compensation: nominal bow thruster lag", **GT0)
     model: VehicleModel = field(default_factory=VehicleModel)  # the allocator's nominal B(U) and limits
 
     def validate(self) -> None:
@@ -108,6 +121,8 @@ class QPAllocator:
 
     def allocate(self, tau_c: float, U: float, h: float) -> Allocation:
         m = self.p.model
+        if self.p.lag_compensation:
+            return self._allocate_positions(tau_c, U, h)
         lo0, hi0 = feasible_interval(self.x_prev[0], m.delta_rate_max * h / m.delta_max)
         lo1, hi1 = feasible_interval(self.x_prev[1], m.u_bow_rate_max * h / m.u_bow_max)
         lower, upper = np.array((lo0, lo1)), np.array((hi0, hi1))
@@ -119,6 +134,50 @@ class QPAllocator:
         tau_alloc = b[0] * x0 + b[1] * x1
         return Allocation(x0 * m.delta_max, x1 * m.u_bow_max, tau_alloc, tau_c - tau_alloc, status, iterations,
                           (lo0, lo1), (hi0, hi1))
+
+
+    def _allocate_positions(self, tau_c: float, U: float, h: float) -> Allocation:
+        m, p = self.p.model, self.p
+        actuators = ((self.x_prev[0], m.delta_rate_max / m.delta_max, p.T_delta_hat),
+                     (self.x_prev[1], m.u_bow_rate_max / m.u_bow_max, p.T_bow_hat))
+        boxes = [reachable_interval(x, rate, lag, h) for x, rate, lag in actuators]
+        lower, upper = np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes])
+        b = effectiveness_normalised(m, U)
+        x, status, iterations = self.solve_qp(*self.qp_matrices(tau_c, b), lower, upper)
+        a = [clip(x[k], *boxes[k]) for k in range(2)]
+        cmd = [command_reaching(a[k], *actuators[k], h) for k in range(2)]
+        self.x_prev = (a[0], a[1])
+        tau_alloc = b[0] * a[0] + b[1] * a[1]
+        return Allocation(cmd[0] * m.delta_max, cmd[1] * m.u_bow_max, tau_alloc, tau_c - tau_alloc, status,
+                          iterations, tuple(lower), tuple(upper))
+
+
+def reachable_interval(x: float, rate: float, lag: float, h: float) -> tuple[float, float]:
+    """Where a lagged, rate-limited actuator at x (normalised) can be after h with a command in [-1, 1]."""
+    decay = math.exp(-h / lag)
+    return (max(x - rate * h, -1.0 + (1.0 + x) * decay), min(x + rate * h, 1.0 - (1.0 - x) * decay))
+
+
+def command_reaching(a: float, x: float, rate: float, lag: float, h: float) -> float:
+    """The command held over h that takes the actuator x' = sat((c - x)/lag, rate) from x to a."""
+    d = abs(a - x)
+    sign = 1.0 if a >= x else -1.0
+    decay = math.exp(-h / lag)
+    if d <= lag * rate * (1.0 - decay):  # never at the rate limit: the lag alone, inverted
+        return clip(x + sign * d / (1.0 - decay), -1.0, 1.0)
+    if d >= rate * h:
+        return clip(x + sign * rate * (h + lag), -1.0, 1.0)
+    # at the rate limit until t1, then the lag: d = rate t1 + lag rate (1 - exp(-(h - t1)/lag));
+    # Newton from t1 = 0 (the left of the root of this concave, increasing function) converges monotonically
+    t1 = 0.0
+    for _ in range(8):
+        e = math.exp(-(h - t1) / lag)
+        g = rate * t1 + lag * rate * (1.0 - e) - d
+        slope = rate * (1.0 - e)
+        if slope <= 0.0:
+            break
+        t1 = min(h, t1 - g / slope)
+    return clip(x + sign * rate * (t1 + lag), -1.0, 1.0)
 
 
 @dataclass

@@ -150,3 +150,80 @@ def test_rudder_only_saturates_and_reports_the_residual(allocator):
         prev = fmu.get("delta_cmd")
     assert prev == pytest.approx(-DELTA_MAX)
     assert fmu.get("residual") == pytest.approx(-5.0 + N_UUD * 0.16 * DELTA_MAX, rel=1e-9)
+
+
+# --- lag compensation: the QP allocates the actuators' positions at the end of the step -------------
+T_DELTA, T_BOW = 0.1, 0.2  # the plant's lags (docs/physics-corrections.md), the allocator's nominal ones
+
+
+def lagged_actuators(position, command, h):
+    """The plant's actuators over h, integrated on their own by scipy: x' = sat((sat(c) - x) / T, rate)."""
+    from scipy.integrate import solve_ivp
+    limits = np.array([DELTA_MAX, BOW_MAX])
+    rates, lags = np.array([DELTA_RATE, BOW_RATE]), np.array([T_DELTA, T_BOW])
+    c = np.clip(command, -limits, limits)
+    sol = solve_ivp(lambda t, x: np.clip((c - x) / lags, -rates, rates), (0.0, h), position,
+                    max_step=h / 40, rtol=1e-10, atol=1e-12)
+    return sol.y[:, -1]
+
+
+def moment_of(position, U):
+    return float(effectiveness(U) @ (position / [DELTA_MAX, BOW_MAX]))
+
+
+def run_into_lagged_actuators(fmu, taus, U, h=0.01):
+    """Each step's tau_c into the FMU, its commands into the actuators: (tau_c, tau_alloc, moment)
+    rows, and the actuators' positions before each step."""
+    position, rows, positions = np.zeros(2), [], []
+    for tau in taus:
+        positions.append(position)
+        fmu.step(h, tau_c=tau, U=U)
+        position = lagged_actuators(position, np.array([fmu.get("delta_cmd"), fmu.get("u_bow_cmd")]), h)
+        rows.append((tau, fmu.get("tau_alloc"), moment_of(position, U)))
+    return np.array(rows), positions
+
+
+def fastest_time_to(target, position, U):
+    """The physical limit: both actuators commanded all the way towards the target's side from
+    ``position``, the first time (s) their moment reaches ``target`` (scipy, a terminal event)."""
+    from scipy.integrate import solve_ivp
+    limits = np.array([DELTA_MAX, BOW_MAX])
+    rates, lags = np.array([DELTA_RATE, BOW_RATE]), np.array([T_DELTA, T_BOW])
+    full = np.sign(target - moment_of(position, U)) * limits
+    reached = lambda t, x: moment_of(x, U) - target
+    reached.terminal = True
+    sol = solve_ivp(lambda t, x: np.clip((full - x) / lags, -rates, rates), (0.0, 10.0), position,
+                    events=reached, max_step=1e-3, rtol=1e-10, atol=1e-12)
+    return float(sol.t_events[0][0])
+
+
+@pytest.mark.parametrize("U", [0.2, 0.4, 0.8, 1.6])
+def test_lag_compensation_puts_the_lagged_actuators_where_it_allocated(allocator, U):
+    half = 100  # steps of each sign of tau_c
+    taus = [0.6 * sum(effectiveness(U)) * (1 if (k // half) % 2 == 0 else -1) for k in range(4 * half)]
+    rows, positions = run_into_lagged_actuators(allocator(lag_compensation=True), taus, U)
+    tau, allocated, moment = rows.T
+    # the moment the actuators give at each step's end is the one the QP allocated
+    assert np.max(np.abs(moment - allocated)) <= 1e-4 * sum(effectiveness(U))
+    # and it swings from +tau_c to -tau_c no later than the actuators commanded all the way allow,
+    # give or take the step it is allocated in: no lag left
+    for start in (half, 2 * half, 3 * half):
+        window = slice(start, start + half)
+        inside = np.abs(moment[window] - tau[window]) <= 1e-3 * abs(tau[start])
+        assert inside.any(), start
+        limit = fastest_time_to(tau[start], positions[start], U)
+        assert (np.argmax(inside) + 1) * 0.01 == pytest.approx(limit, abs=0.015), start
+
+
+def test_without_compensation_the_same_commands_arrive_one_lag_late(allocator):
+    U = 0.4
+    taus = [0.6 * sum(effectiveness(U))] * 100
+    late, _ = run_into_lagged_actuators(allocator(), taus, U)
+    prompt, _ = run_into_lagged_actuators(allocator(lag_compensation=True), taus, U)
+
+    def time_to(rows, share):
+        return np.argmax(rows[:, 2] >= share * taus[0]) * 0.01
+
+    # the bow thruster's lag (0.2 s) carries most of the moment at 0.4 m/s
+    assert time_to(late, 0.95) - time_to(prompt, 0.95) >= 0.15
+    assert time_to(prompt, 0.999) <= fastest_time_to(0.999 * taus[0], np.zeros(2), U) + 0.015
