@@ -59,6 +59,10 @@ class Metrics:
         return asdict(self)
 
 
+# The recommended controller's name in every table and legend (docs/robustness.md names it so).
+RECOMMENDED_LABEL = "Recommended (observer, governed plan, lag-compensated CA)"
+
+
 def controller_label(meta: dict) -> str:
     """A legend label from the log's metadata: which controller through which allocator."""
     name = meta.get("run", {}).get("name", "")
@@ -74,7 +78,7 @@ def controller_label(meta: dict) -> str:
     if "planned" in name:
         label += " + planned reference"
     if name.endswith("_best"):
-        label = "Recommended (observer + governed plan)"  # SMC-CA with both; as docs/robustness.md names it
+        label = RECOMMENDED_LABEL
     return label
 
 

@@ -11,12 +11,12 @@ import numpy as np
 from orchestrator.records.logs import metadata, read_channels
 from components.models.physics import ssa
 
-from .metrics import controller_label, speed_change_time
+from .metrics import RECOMMENDED_LABEL, controller_label, speed_change_time
 
 DEG = 180.0 / math.pi
 COLORS = {"SMC-CA": "#1f77b4", "SMC rudder-only": "#2ca02c", "PID-CA": "#d62728",
           "SMC-CA (paper gains)": "#9467bd", "SMC-CA + reference model": "#ff7f0e",
-          "SMC-CA + planned reference": "#8c564b", "Recommended (observer + governed plan)": "#17becf"}
+          "SMC-CA + planned reference": "#8c564b", RECOMMENDED_LABEL: "#17becf"}
 FIGURES = ("heading", "error", "actuators", "sliding")
 
 

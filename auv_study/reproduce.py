@@ -175,7 +175,7 @@ def reproduce(out: Path, progress: bool = True, doc: Path | None = None) -> Path
               f"{BANG_BANG_S3:.1f} s. "
               f"SMC-CA: {s3_fmt(m['scenario3'])}; SMC-CA + reference model: {s3_fmt(rm)}; "
               f"SMC-CA + planned reference: {s3_fmt(m['scenario3_planned'])}; the recommended controller "
-              f"(observer + governed planned reference): {s3_fmt(m['scenario3_best'])}.", ""]
+              f"(observer, governed planned reference, lag-compensated allocator): {s3_fmt(m['scenario3_best'])}.", ""]
     from orchestrator.extras import MissingExtra
     from .bound import minimum_settling_time
     try:

@@ -49,13 +49,23 @@ VARIANTS = {
                  "predicted speed, with margins, planned at each new target", "SMC.fmu", "Allocator.fmu", {}),
     "_best": ("the recommended controller: SMC-CA with a disturbance observer on its nominal model "
               "(3 rad/s) behind the planned reference, whose governor slows the path's clock while the "
-              "measured heading lags behind it", "SMC.fmu", "Allocator.fmu", {"observer_bandwidth": 3.0}),
+              "measured heading lags behind it, and a lag-compensating allocator", "SMC.fmu", "Allocator.fmu",
+              # the compensated actuators give the allocated moment by the end of the step
+              {"observer_bandwidth": 3.0, "T_act_hat": 0.01}),
 }
+# Allocator settings per variant: the recommended controller allocates the actuators' positions at
+# the end of each step and commands what brings the lagged actuators there (docs/robustness.md).
+ALLOCATORS = {"_best": {"lag_compensation": True}}
 # Reference-model settings of the _refmodel and _planned variants (docs/results.md, docs/robustness.md).
 REFERENCE_MODELS = {
     "_refmodel": {"use_reference_model": True, "wn": 2.0, "rate_max": 0.32, "accel_max": 0.25},
     "_planned": {"use_reference_model": True, "reference_model": "planned"},
+    # Behind the lag-compensating allocator a turn that is all slew can take 0.9 of the actuators'
+    # slew rate, one that holds the authority 0.7 (the Monte Carlo's overshoot tail); the feed-forward
+    # reads 0.04 s ahead, what the compensated actuators' step and rate limits leave of their lag
+    # (docs/robustness.md, "The lag-compensating allocator").
     "_best": {"use_reference_model": True, "reference_model": "planned", "authority_margin": 0.95,
+              "jerk_margin": 0.9, "jerk_margin_long": 0.7, "T_delta_hat": 0.04, "T_bow_hat": 0.04,
               "governor_gain": 10.0},
 }
 
@@ -91,7 +101,7 @@ def system(n: int, variant: str) -> dict:
              "parameters": {"heading_table_deg": table, "speed_table": SPEED,
                             **REFERENCE_MODELS.get(variant, {})}},
             {"name": "controller", "fmu": f"../fmus/{controller}", "parameters": gains},
-            {"name": "allocator", "fmu": f"../fmus/{allocator}", "parameters": {}},
+            {"name": "allocator", "fmu": f"../fmus/{allocator}", "parameters": ALLOCATORS.get(variant, {})},
             {"name": "plant", "fmu": "../fmus/Plant.fmu", "parameters": {"psi0": 0.0, "U0": 0.4}},
         ],
         "connections": [{"from": a, "to": b} for a, b in CONNECTIONS],
@@ -228,7 +238,8 @@ def law_levels() -> dict:
     levels["Recommended"] = {
         "controller": {"fmu": "../../fmus/SMC.fmu", "parameters": VARIANTS["_best"][3]},
         "reference": {"fmu": "../../fmus/Reference.fmu",
-                      "parameters": {k: v for k, v in REFERENCE_MODELS["_best"].items() if planned.get(k) != v}}}
+                      "parameters": {k: v for k, v in REFERENCE_MODELS["_best"].items() if planned.get(k) != v}},
+        "allocator": {"fmu": "../../fmus/Allocator.fmu", "parameters": ALLOCATORS["_best"]}}
     return levels
 
 

@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from .. import examples
+from ..metrics import RECOMMENDED_LABEL
 
 DOC = Path("docs") / "robustness.md"  # relative to the current folder, as every default output
 CONTROLLERS = {  # campaign suffix -> label, in the order of the figures
@@ -14,7 +15,7 @@ CONTROLLERS = {  # campaign suffix -> label, in the order of the figures
     "pid-ca": "PID-CA",
     "smc-ca-refmodel": "SMC-CA + reference model",
     "smc-ca-planned": "SMC-CA + planned reference",
-    "best": "Recommended (observer + governed plan)",
+    "best": RECOMMENDED_LABEL,
 }
 BEST = "best"
 # The campaigns each controller runs. The Monte Carlo asks how the paper's law, the planned reference
@@ -32,14 +33,15 @@ KINDS = tuple(RUNS)
 # Campaigns that compare laws in one file (a factor with "components": which FMUs fill the loop);
 # a new law is a level of these files, and the page's "Laws compared" takes it.
 COMPARISONS = {"envelope": "envelope-laws", "uncertainty": "uncertainty-laws"}
-TARGETS = {  # issue 17, for the recommended controller
+TARGETS = {  # issue 30 (issue 17's, with the worst cell 1.15 and the overshoot p99 3 %), for the recommended controller
     "s3_ratio": 1.03, "s3_overshoot_pct": 1.0,
-    "envelope_median_ratio": 1.05, "envelope_worst_ratio": 1.20, "envelope_overshoot_pct": 2.0,
-    "mc_failures": 0, "mc_p99_over_nominal": 1.5, "mc_overshoot_p99_pct": 5.0,
+    "envelope_median_ratio": 1.05, "envelope_worst_ratio": 1.15, "envelope_overshoot_pct": 2.0,
+    "mc_failures": 0, "mc_p99_over_nominal": 1.5, "mc_overshoot_p99_pct": 3.0,
 }
-# What the page claims of the recommended controller and the planned reference, measured over the full
-# envelope (docs/robustness.md) and checked by tests/study/test_robustness.py on its tightest cells.
-CLAIMS = {"envelope_worst_ratio": 1.25}
+# What the page claims, measured over the full envelope (docs/robustness.md) and checked by
+# tests/study/test_robustness.py on cells of it: the worst settling / bound of the planned reference
+# and of the recommended controller.
+CLAIMS = {"envelope_worst_ratio": 1.25, "best_envelope_worst_ratio": 1.15}
 # A Monte Carlo case fails when a step does not hold the 1 deg band (never settled with the 5 s
 # hold, or not in the band for a whole disturbance period at the window's end), the heading ends
 # more than 5 deg off, or the run did not finish ok.

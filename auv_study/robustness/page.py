@@ -158,11 +158,13 @@ def limits_section(env, out: Path) -> list[str]:
              f"none (k_a = k_j = 1) it would be {np.median(ideal):.3f} × (the rest: stopping on the target and the "
              f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. "
              + stop_cost +
-             "The rest is the margins, and the loop needs them: picked per cell after the fact from 21 uniform "
-             "pairs they reach neither the median nor the worst cell's target (\"Margins per manoeuvre\" above). "
-             "The 10° steps are held back by the actuators' lag, which a turn that is all slew cannot make up; the "
-             f"large turns at 0.4-1.0 m/s by the disturbance, 1 N·m against {authority_range} of authority there, "
-             f"which braking at k_a = {chosen.authority_margin:g} cannot answer.", ""]
+             "The rest is the margins, and the loop needs them: behind the paper's allocator, picked per cell after "
+             "the fact from 21 uniform pairs, they reached neither the median nor the worst cell's target "
+             "(\"Margins per manoeuvre\" above). The lag-compensating allocator gives the small steps, whose turn is "
+             "all slew, the actuators' full rate, so their jerk margin can be high. What is left is mostly the turns "
+             f"that hold the authority at 0.4-1.0 m/s: the disturbance, 1 N·m against {authority_range} of authority "
+             f"there, which braking at k_a = {chosen.authority_margin:g} cannot answer, and the lower jerk margin the "
+             "Monte Carlo's overshoot tail asks of them.", ""]
     r = rows(out, "uncertainty", BEST)
     if r is not None and len(r) and "turn.band_held" in r:
         fail = failed(r)

@@ -12,8 +12,9 @@ The path is tabulated at plan time; the feed-forward acceleration is read ``lead
 the nominal actuators' lag, so that the moment arrives when the path needs it.
 
 ``jerk_margin_long`` > 0 takes the jerk margin per turn: ``jerk_margin`` for a turn that is all slew,
-``jerk_margin_long`` for one that holds the authority. It is off by default and in the recommended
-controller, whose Monte Carlo tail it lengthens (docs/robustness.md, "Margins per manoeuvre").
+``jerk_margin_long`` for one that holds the authority. It is off by default; the recommended
+controller, behind the lag-compensating allocator, takes 0.9 and 0.7 (docs/robustness.md,
+"Margins per manoeuvre").
 """
 from __future__ import annotations
 

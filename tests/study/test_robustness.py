@@ -65,17 +65,17 @@ def test_no_controller_beats_the_bound_and_the_recommended_one_stays_near_it(env
         for c in rows:
             # a controller that never holds the band (PID) cannot beat the bound: NEVER > bound
             assert settle(rows, c, U, step) >= bound, (c, U, step)
-        for c in ("smc-ca-planned", "best"):
+        for c, claim in (("smc-ca-planned", "envelope_worst_ratio"), ("best", "best_envelope_worst_ratio")):
             t = settle(rows, c, U, step)
             assert math.isfinite(t), (c, U, step)
-            assert t <= robustness.CLAIMS["envelope_worst_ratio"] * bound, (c, U, step, t / bound)
+            assert t <= robustness.CLAIMS[claim] * bound, (c, U, step, t / bound)
             assert t < settle(rows, "smc-ca", U, step), (c, U, step)  # SMC-CA's is finite here (below)
         # the recommended controller's overshoot stays within 2 % in every cell (the planned
         # reference alone overshoots small steps by up to 6 %: the boundary layer's ripple)
         assert rows["best"].loc[(U, step), "step.overshoot_pct"] <= 2.0, (U, step)
         assert math.isfinite(settle(rows, "smc-ca", U, step)), (U, step)
-    # the grid holds the full envelope's worst cell (10 deg at 1.6 m/s, docs/robustness.md), where
-    # the claim is tightest
+    # the grid holds the planned reference's worst cell (10 deg at 1.6 m/s, docs/robustness.md),
+    # where its claim is tightest
     assert (1.6, 10) in bounds
 
 
@@ -195,7 +195,8 @@ def test_the_command_refuses_what_it_cannot_do(tmp_path, capsys):
 # settling p99 at most 1.5 x the nominal turn, turn overshoot p99 at most 3 %. On 48 cases a p99 is
 # their largest value, so the test asks what the targets imply for 48 draws instead: a share of at
 # most 1 % above a p99 makes 3 or more of 48 above it a 1.4 % event (binomial), so at most 2 may be.
-P99_SLOW, P99_OVERSHOOT_PCT, ABOVE_P99_OF_48 = 1.5, 3.0, 2
+P99_SLOW, P99_OVERSHOOT_PCT = robustness.TARGETS["mc_p99_over_nominal"], robustness.TARGETS["mc_overshoot_p99_pct"]
+ABOVE_P99_OF_48 = 2
 
 
 def small_monte_carlo(tmp, set_more=None):
@@ -225,8 +226,7 @@ def within(m: dict) -> bool:
 def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tmp_path):
     """Not the page's text: the targets measured again on 48 cases of the box. And each claimed
     ingredient matters: without the observer or the governor the same cases miss a target (the
-    mutations the claims must catch. k_a = 1 no longer is one since the path's clock fix: 0 failures,
-    1 and 1 cases above, measured on these 48)."""
+    mutations the claims must catch; k_a = 1 is caught by the 170 deg turn at 0.3 m/s below)."""
     m = measured(small_monte_carlo(tmp_path / "as-is"))
     assert within(m), m
     for name, change in (("observer off", {"controller.observer_bandwidth": 0.0}),
@@ -236,15 +236,14 @@ def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tm
 
 
 def test_the_large_slow_turn_stays_within_the_claimed_worst_ratio(tmp_path):
-    """At 0.3 m/s a 170 deg turn, where the damping and the disturbance weigh most, stays within
-    CLAIMS' 1.25 x its bound. (Asking for all of the authority, k_a = 1, went over it, 1.32, while
-    the path started one step early; since the clock fix it is 1.21 here and the envelope's worst
-    cell 1.247 either way, so k_a = 1 is no longer a mutation this cell catches: docs/robustness.md,
-    "Margins per manoeuvre".)"""
+    """At 0.3 m/s a 170 deg turn, where the damping and the disturbance weigh most, stays within the
+    recommended controller's claimed worst ratio, 1.15 x its bound (1.054 measured). Asking for all
+    of the authority (k_a = 1) takes it to 1.18: the mutation this cell catches (docs/robustness.md,
+    "The lag-compensating allocator")."""
     step_time = robustness.envelope_grid()[2]
     bound = envelope_bounds.compute([0.3], [170], step_time)[0]["bound_s"]
     campaign = small_campaign(tmp_path, "envelope", robustness.BEST,
                               factors={"U": {"values": [0.3]}, "step_deg": {"values": [170]}})
     campaigns.run(campaign, tmp_path / "run", workers=1, progress=False, announce=lambda *_: None)
     ratio = float(campaigns.read_rows(tmp_path / "run")["step.settling_1deg_s"].iloc[0]) / bound
-    assert ratio <= robustness.CLAIMS["envelope_worst_ratio"], ratio
+    assert ratio <= robustness.CLAIMS["best_envelope_worst_ratio"], ratio
