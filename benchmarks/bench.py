@@ -135,15 +135,16 @@ def variant_libcosim(stop: float, ssp: Path) -> dict:
     return {"loop_s": report["wall_s"], "steps": int(round(stop / 0.01))}
 
 
-def variant_models(stop: float, qp_times: list | None = None) -> dict:
+def variant_models(stop: float, qp_times: list | None = None, allocate_times: list | None = None,
+                   lag_compensation: bool = False) -> dict:
     """The same loop over the plain models: what Python spends on the physics and control."""
-    from components.models.allocation import QPAllocator
+    from components.models.allocation import AllocatorParameters, QPAllocator
     from components.models.plant import PlantParameters, YawPlant
     from components.models.reference import ReferenceGenerator, ReferenceParameters
     from components.models.smc import SlidingModeController
     ref = ReferenceGenerator(ReferenceParameters(heading_table_deg="0 30; 30 -60"))
     plant = YawPlant(PlantParameters())
-    smc, alloc = SlidingModeController(), QPAllocator()
+    smc, alloc = SlidingModeController(), QPAllocator(AllocatorParameters(lag_compensation=lag_compensation))
     if qp_times is not None:
         solve = alloc.solve_qp
 
@@ -161,7 +162,12 @@ def variant_models(stop: float, qp_times: list | None = None) -> dict:
         t = k * h
         psi_d, rate_d, acc_d, U_cmd = ref.step(t, h)
         tau = smc.compute(psi, r, U, psi_d, rate_d, acc_d).tau_c
-        a = alloc.allocate(tau, U, h)
+        if allocate_times is None:
+            a = alloc.allocate(tau, U, h)
+        else:
+            started = time.perf_counter()
+            a = alloc.allocate(tau, U, h)
+            allocate_times.append(time.perf_counter() - started)
         plant.step(t, h, a.delta_cmd, a.u_bow_cmd, U_cmd)
         psi, r, U = plant.x[0], plant.x[1], plant.x[2]
     return {"loop_s": time.perf_counter() - t0, "steps": n}
@@ -240,6 +246,10 @@ def one(args) -> None:
         r["qp_median_us"] = times[len(times) // 2] * 1e6
         r["qp_p99_us"] = times[int(len(times) * 0.99)] * 1e6
         r["qp_max_us"] = times[-1] * 1e6
+    elif args.one in ("allocate", "allocate-lc"):  # the whole allocate(): the paper's, or lag-compensated
+        times = []
+        r = variant_models(args.stop, allocate_times=times, lag_compensation=args.one == "allocate-lc")
+        r["allocate_median_us"] = statistics.median(times) * 1e6
     elif args.one == "apiloop":
         r = api_loop()
     elif args.one == "memory":
@@ -262,7 +272,8 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stop", type=float, default=400.0)
     p.add_argument("--repeat", type=int, default=5)
-    p.add_argument("--one", choices=VARIANTS + ("breakdown", "qp", "memory", "apiloop"), help=argparse.SUPPRESS)
+    p.add_argument("--one", choices=VARIANTS + ("breakdown", "qp", "allocate", "allocate-lc", "memory", "apiloop"),
+                   help=argparse.SUPPRESS)
     p.add_argument("--ssp", default="", help=argparse.SUPPRESS)
     p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = p.parse_args()
@@ -332,6 +343,10 @@ def main() -> int:
     print(f"QP solve (piqp update + solve, {steps} solves): median {qp['qp_median_us']:.1f} µs, "
           f"p99 {qp['qp_p99_us']:.1f} µs, max {qp['qp_max_us']:.1f} µs (target: median <= 20 µs: "
           f"{'met' if qp['qp_median_us'] <= 20 else 'NOT met'})")
+    paper, compensated = (statistics.median(child(v, args.stop, ssp)["allocate_median_us"] for _ in range(3))
+                          for v in ("allocate", "allocate-lc"))
+    print(f"allocate() per call, the whole step (median of 3 runs' medians): the paper's allocator "
+          f"{paper:.1f} µs, lag-compensated {compensated:.1f} µs ({compensated / paper:.2f} x)")
     short, long_ = child("memory", 80.0, ssp), child("memory", args.stop, ssp)
     growth = long_["peak_rss_mb"] - short["peak_rss_mb"]
     writer_growth = long_["writer_peak_rss_mb"] - short["writer_peak_rss_mb"]
