@@ -227,3 +227,17 @@ def test_without_compensation_the_same_commands_arrive_one_lag_late(allocator):
     # the bow thruster's lag (0.2 s) carries most of the moment at 0.4 m/s
     assert time_to(late, 0.95) - time_to(prompt, 0.95) >= 0.15
     assert time_to(prompt, 0.999) <= fastest_time_to(0.999 * taus[0], np.zeros(2), U) + 0.015
+
+
+@pytest.mark.parametrize("U", [0.4, 1.6])
+def test_lag_compensation_runs_into_saturation_as_fast_as_the_lagged_actuators_can(allocator, U):
+    """Twice the authority asked: the actuators end at their amplitude limits, which the lag alone
+    approaches (the reachable box's other edge), and get there no later than commanded all the way."""
+    tau_max = sum(effectiveness(U))
+    rows, positions = run_into_lagged_actuators(allocator(lag_compensation=True), [2.0 * tau_max] * 150, U)
+    _, allocated, moment = rows.T
+    assert np.max(np.abs(moment - allocated)) <= 1e-4 * tau_max
+    assert np.all(np.abs(np.array(positions)) <= np.array([DELTA_MAX, BOW_MAX]) * (1 + 1e-12))
+    near = np.argmax(moment >= 0.999 * tau_max)
+    assert moment[near] >= 0.999 * tau_max
+    assert (near + 1) * 0.01 == pytest.approx(fastest_time_to(0.999 * tau_max, np.zeros(2), U), abs=0.015)
