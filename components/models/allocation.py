@@ -138,18 +138,18 @@ class QPAllocator:
 
     def _allocate_positions(self, tau_c: float, U: float, h: float) -> Allocation:
         m, p = self.p.model, self.p
-        actuators = ((self.x_prev[0], m.delta_rate_max / m.delta_max, p.T_delta_hat),
-                     (self.x_prev[1], m.u_bow_rate_max / m.u_bow_max, p.T_bow_hat))
-        boxes = [reachable_interval(x, rate, lag, h) for x, rate, lag in actuators]
-        lower, upper = np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes])
+        # the two actuators written out: this runs every step, and lists of them cost more than the rest
+        rudder = (self.x_prev[0], m.delta_rate_max / m.delta_max, p.T_delta_hat)
+        bow = (self.x_prev[1], m.u_bow_rate_max / m.u_bow_max, p.T_bow_hat)
+        lo0, hi0 = reachable_interval(*rudder, h)
+        lo1, hi1 = reachable_interval(*bow, h)
         b = effectiveness_normalised(m, U)
-        x, status, iterations = self.solve_qp(*self.qp_matrices(tau_c, b), lower, upper)
-        a = [clip(x[k], *boxes[k]) for k in range(2)]
-        cmd = [command_reaching(a[k], *actuators[k], h) for k in range(2)]
-        self.x_prev = (a[0], a[1])
-        tau_alloc = b[0] * a[0] + b[1] * a[1]
-        return Allocation(cmd[0] * m.delta_max, cmd[1] * m.u_bow_max, tau_alloc, tau_c - tau_alloc, status,
-                          iterations, tuple(lower), tuple(upper))
+        x, status, iterations = self.solve_qp(*self.qp_matrices(tau_c, b), np.array((lo0, lo1)), np.array((hi0, hi1)))
+        a0, a1 = clip(x[0], lo0, hi0), clip(x[1], lo1, hi1)
+        self.x_prev = (a0, a1)
+        tau_alloc = b[0] * a0 + b[1] * a1
+        return Allocation(command_reaching(a0, *rudder, h) * m.delta_max, command_reaching(a1, *bow, h) * m.u_bow_max,
+                          tau_alloc, tau_c - tau_alloc, status, iterations, (lo0, lo1), (hi0, hi1))
 
 
 def reachable_interval(x: float, rate: float, lag: float, h: float) -> tuple[float, float]:
@@ -167,17 +167,21 @@ def command_reaching(a: float, x: float, rate: float, lag: float, h: float) -> f
         return clip(x + sign * d / (1.0 - decay), -1.0, 1.0)
     if d >= rate * h:
         return clip(x + sign * rate * (h + lag), -1.0, 1.0)
-    # at the rate limit until t1, then the lag: d = rate t1 + lag rate (1 - exp(-(h - t1)/lag));
-    # Newton from t1 = 0 (the left of the root of this concave, increasing function) converges monotonically
-    t1 = 0.0
+    # at the rate limit, then for the last s of the step the lag: d = rate (h - s) + lag rate (1 - exp(-s/lag)).
+    # g(s) below falls and is concave; from the root of its second-order expansion, s0, Newton steps past the
+    # root once and then converges from above, quadratically (two or three steps to round-off)
+    s = min(h, math.sqrt(2.0 * lag * (rate * h - d) / rate))
     for _ in range(8):
-        e = math.exp(-(h - t1) / lag)
-        g = rate * t1 + lag * rate * (1.0 - e) - d
-        slope = rate * (1.0 - e)
-        if slope <= 0.0:
+        e = math.exp(-s / lag)
+        g = rate * (h - s) + lag * rate * (1.0 - e) - d
+        slope = rate * (e - 1.0)  # g'(s) < 0
+        if slope >= 0.0:
             break
-        t1 = min(h, t1 - g / slope)
-    return clip(x + sign * rate * (t1 + lag), -1.0, 1.0)
+        step = g / slope
+        s = min(h, max(0.0, s - step))
+        if abs(step) <= 1e-12 * h:  # converged: the next step is at round-off
+            break
+    return clip(x + sign * rate * (h - s + lag), -1.0, 1.0)
 
 
 @dataclass

@@ -88,3 +88,29 @@ def test_integral_smc_holds_its_integrator_while_saturated_against_the_error():
     assert o.tau_c > VehicleModel().tau_max(0.8) and not o.integrating and c.e_int == 0.0
     o = c.compute(psi=-0.001, r=0.0, U=0.8, psi_d=0.0, psi_d_dot=0.0, psi_d_ddot=0.0, h=0.1)
     assert o.integrating and c.e_int == pytest.approx(-0.0001)
+
+
+def test_the_command_reaching_a_position_is_solved_to_round_off():
+    """The lag-compensating allocator's command, run through the actuator's own response (the rate
+    limit until (c - x)/T falls to it, then the lag, written out by hand): it lands on the asked
+    position to 1e-12, over random starts, targets in the reachable box, lags, rates and steps.
+    (Newton from the step's start, as first written, missed by up to 3e-9.)"""
+    import random
+    from components.models.allocation import command_reaching, reachable_interval
+
+    def reached(c, x, rate, lag, h):
+        sign = 1.0 if c >= x else -1.0
+        t1 = min(h, max(0.0, (abs(c - x) - lag * rate) / rate))  # at the rate limit until then
+        at = x + sign * rate * t1
+        return c + (at - c) * math.exp(-(h - t1) / lag)
+
+    rng = random.Random(30)
+    for _ in range(20000):
+        rate, lag, h = rng.choice([(2.0, 0.1, 0.01), (2.0, 0.2, 0.01), (2.0, 0.2, 0.05), (1.0, 0.1, 0.001)])
+        x = rng.uniform(-1.0, 1.0)
+        lo, hi = reachable_interval(x, rate, lag, h)
+        a = rng.uniform(lo, hi)
+        c = command_reaching(a, x, rate, lag, h)
+        assert -1.0 <= c <= 1.0
+        if abs(c) < 1.0:  # a saturated command reaches the box's edge, approached by the lag alone
+            assert reached(c, x, rate, lag, h) == pytest.approx(a, abs=1e-12), (a, x, rate, lag, h)
