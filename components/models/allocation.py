@@ -135,34 +135,35 @@ class QPAllocator:
         return Allocation(x0 * m.delta_max, x1 * m.u_bow_max, tau_alloc, tau_c - tau_alloc, status, iterations,
                           (lo0, lo1), (hi0, hi1))
 
-
     def _allocate_positions(self, tau_c: float, U: float, h: float) -> Allocation:
         m, p = self.p.model, self.p
         # the two actuators written out: this runs every step, and lists of them cost more than the rest
-        rudder = (self.x_prev[0], m.delta_rate_max / m.delta_max, p.T_delta_hat)
-        bow = (self.x_prev[1], m.u_bow_rate_max / m.u_bow_max, p.T_bow_hat)
-        lo0, hi0 = reachable_interval(*rudder, h)
-        lo1, hi1 = reachable_interval(*bow, h)
+        rudder = (self.x_prev[0], m.delta_rate_max / m.delta_max, p.T_delta_hat, h, math.exp(-h / p.T_delta_hat))
+        bow = (self.x_prev[1], m.u_bow_rate_max / m.u_bow_max, p.T_bow_hat, h, math.exp(-h / p.T_bow_hat))
+        lo0, hi0 = reachable_interval(*rudder)
+        lo1, hi1 = reachable_interval(*bow)
         b = effectiveness_normalised(m, U)
         x, status, iterations = self.solve_qp(*self.qp_matrices(tau_c, b), np.array((lo0, lo1)), np.array((hi0, hi1)))
         a0, a1 = clip(x[0], lo0, hi0), clip(x[1], lo1, hi1)
         self.x_prev = (a0, a1)
         tau_alloc = b[0] * a0 + b[1] * a1
-        return Allocation(command_reaching(a0, *rudder, h) * m.delta_max, command_reaching(a1, *bow, h) * m.u_bow_max,
+        return Allocation(command_reaching(a0, *rudder) * m.delta_max, command_reaching(a1, *bow) * m.u_bow_max,
                           tau_alloc, tau_c - tau_alloc, status, iterations, (lo0, lo1), (hi0, hi1))
 
 
-def reachable_interval(x: float, rate: float, lag: float, h: float) -> tuple[float, float]:
-    """Where a lagged, rate-limited actuator at x (normalised) can be after h with a command in [-1, 1]."""
-    decay = math.exp(-h / lag)
+def reachable_interval(x: float, rate: float, lag: float, h: float, decay: float | None = None) -> tuple[float, float]:
+    """Where a lagged, rate-limited actuator at x (normalised) can be after h with a command in [-1, 1].
+
+    decay is exp(-h/lag), passed by a caller that needs it twice in a step."""
+    decay = math.exp(-h / lag) if decay is None else decay
     return (max(x - rate * h, -1.0 + (1.0 + x) * decay), min(x + rate * h, 1.0 - (1.0 - x) * decay))
 
 
-def command_reaching(a: float, x: float, rate: float, lag: float, h: float) -> float:
-    """The command held over h that takes the actuator x' = sat((c - x)/lag, rate) from x to a."""
+def command_reaching(a: float, x: float, rate: float, lag: float, h: float, decay: float | None = None) -> float:
+    """The command held over h that takes the actuator x' = sat((c - x)/lag, rate) from x to a (decay as above)."""
     d = abs(a - x)
     sign = 1.0 if a >= x else -1.0
-    decay = math.exp(-h / lag)
+    decay = math.exp(-h / lag) if decay is None else decay
     if d <= lag * rate * (1.0 - decay):  # never at the rate limit: the lag alone, inverted
         return clip(x + sign * d / (1.0 - decay), -1.0, 1.0)
     if d >= rate * h:
