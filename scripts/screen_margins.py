@@ -66,6 +66,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--calm", action="store_true", help="the envelope without the disturbance")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--save", metavar="CSV", help="also write every run's row (setting, cell, ratio) to this file")
     args = ap.parse_args(argv)
     kind = "envelope-calm" if args.calm else "envelope"
     path = ROOT / "ssp" / "campaigns" / f"{kind}-best.json"
@@ -79,6 +80,8 @@ def main(argv=None) -> int:
     r = r.merge(bounds[["U", "step_deg", "bound_s"]], on=["U", "step_deg"])
     counts = (r["band_held"] == 1) & (r["overshoot_pct"] <= OVERSHOOT_MAX_PCT)
     r["ratio"] = np.where(counts, r["settling_s"] / r["bound_s"], np.inf)
+    if args.save:
+        r.to_csv(args.save, index=False)
     print(f"{kind}, {len(cases)} cells: settling / bound; a cell counts if it holds the band and overshoots "
           f"<= {OVERSHOOT_MAX_PCT:g} %")
     for name, part in r.groupby("setting", sort=False):
