@@ -15,6 +15,11 @@ the nominal actuators' lag, so that the moment arrives when the path needs it.
 ``jerk_margin_long`` for one that holds the authority. It is off by default; the recommended
 controller, behind the lag-compensating allocator, takes 0.9 and 0.7 (docs/robustness.md,
 "Margins per manoeuvre").
+
+``disturbance_bound`` > 0 brakes with less than the turn speeds up with: at most tau_max_hat(U)
+minus the disturbance moment the design allows for, so that the loop can still brake on time
+whichever way the disturbance pushes, while a turn that speeds up short of the path is caught by
+the governor. The recommended controller speeds up with all of the authority and takes 1 N.m.
 """
 from __future__ import annotations
 
@@ -34,6 +39,10 @@ class PlannerParameters:
                                                   "authority (bang-bang time >= 7 slew times), blended from "
                                                   "jerk_margin at 5 or fewer; 0: jerk_margin for every turn",
                                         min=0.0, max=1.0)
+    disturbance_bound: float = parameter(0.0, "N.m", "planned: the disturbance moment the design allows for; "
+                                                     "braking asks at most tau_max_hat(U) minus it (and no more "
+                                                     "than authority_margin of it); 0: brakes as it speeds up",
+                                         min=0.0, max=1e6)
     T_U_hat: float = parameter(1.0, "s", "planned: nominal surge lag, predicting the speed from U_cmd", **GT0)
     T_delta_hat: float = parameter(0.1, "s", "planned: nominal rudder lag (the feed-forward's lead)", **GT0)
     T_bow_hat: float = parameter(0.2, "s", "planned: nominal bow thruster lag (the feed-forward's lead)", **GT0)
@@ -55,9 +64,12 @@ class PlannerParameters:
 PLAN_STEP = 0.01  # s, the path's table step
 
 
-def turn(switch: float, moment: float, slew: float, m: VehicleModel, U: float, record: bool = False):
-    """Run the bang-bang turn on the nominal model, braking from ``switch`` (s): the heading covered
-    when the rate dies, and the (t, psi, r, accel) rows when ``record``."""
+def turn(switch: float, moment: float, slew: float, m: VehicleModel, U: float, record: bool = False,
+         brake: float | None = None):
+    """Run the bang-bang turn on the nominal model, braking from ``switch`` (s) with ``brake`` (by
+    default the moment it speeds up with): the heading covered when the rate dies, and the
+    (t, psi, r, accel) rows when ``record``."""
+    brake = moment if brake is None else brake
     t, x, r, tau, releasing = 0.0, 0.0, 0.0, 0.0, False
     rows = [] if record else None
     for _ in range(200_000):
@@ -71,7 +83,7 @@ def turn(switch: float, moment: float, slew: float, m: VehicleModel, U: float, r
             # damping at about half the rate over that slew
             releasing = releasing or (tau < 0.0 and r <= (0.5 * tau * tau / slew
                                                          + m.d33(U, 0.5 * r) * 0.5 * r * -tau / slew) / m.m33)
-            want = 0.0 if releasing else -moment
+            want = 0.0 if releasing else -brake
         else:
             want = moment
         tau += clip(want - tau, -slew * h, slew * h)
@@ -117,23 +129,39 @@ def jerk_margin(p: PlannerParameters, distance: float, U: float) -> float:
     return p.jerk_margin + w * (p.jerk_margin_long - p.jerk_margin)
 
 
+# Where the disturbance bound takes (nearly) all of the authority the path still brakes with this
+# share of it: slowly, and the loop has what is left; a bound that large is named in the docs.
+BRAKE_FLOOR = 0.25
+
+
+def braking_moment(p: PlannerParameters, U: float) -> float:
+    """The moment the path brakes with at speed U: authority_margin x tau_max_hat(U), less where it
+    would not leave disturbance_bound in hand (never below BRAKE_FLOOR of the authority)."""
+    tau_max = p.model.tau_max(U)
+    moment = p.authority_margin * tau_max
+    if p.disturbance_bound <= 0.0:
+        return moment
+    return min(moment, max(tau_max - p.disturbance_bound, BRAKE_FLOOR * tau_max))
+
+
 def plan(distance: float, p: PlannerParameters, U: float):
     """The path rows (t, psi, r, accel) of the turn by |distance| (rad) at speed U, from psi = 0."""
     m = p.model
     moment = p.authority_margin * m.tau_max(U)
     slew = jerk_margin(p, distance, U) * m.tau_rate_max(U)
+    brake = braking_moment(p, U)
     d = abs(distance)
     if moment <= 0.0 or slew <= 0.0 or d == 0.0:
         return [(0.0, 0.0, 0.0, 0.0)]
     lo, hi = 0.0, 1.0
-    while turn(hi, moment, slew, m, U)[0] < d:  # a switch time that goes too far
+    while turn(hi, moment, slew, m, U, brake=brake)[0] < d:  # a switch time that goes too far
         lo, hi = hi, 2.0 * hi
         if hi > 1e4:
             break
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if turn(mid, moment, slew, m, U)[0] < d else (lo, mid)
-    x, rows = turn(lo, moment, slew, m, U, record=True)
+        lo, hi = (mid, hi) if turn(mid, moment, slew, m, U, brake=brake)[0] < d else (lo, mid)
+    x, rows = turn(lo, moment, slew, m, U, record=True, brake=brake)
     scale = d / x if x > 0 else 1.0  # the last millimetre of the bisection, spread over the path
     return [(t, psi * scale, r * scale, a * scale) for t, psi, r, a in rows]
 

@@ -29,6 +29,26 @@ def test_without_damping_and_with_fast_actuators_the_path_is_the_bang_bang_turn(
         assert psi[-1] == pytest.approx(STEP, abs=1e-9) and abs(r[-1]) < 1e-9
 
 
+def test_with_a_disturbance_bound_the_path_brakes_with_the_authority_that_leaves_it_in_hand():
+    # undamped, fast actuators: the turn speeds up at a1 = tau_max / m33 and brakes at
+    # a2 = (tau_max - D) / m33; rest to rest over S its peak rate is sqrt(2 S a1 a2 / (a1 + a2))
+    v = VehicleModel(N_ur=0.0, N_rr=0.0, delta_rate_max=1e4, u_bow_rate_max=1e4)
+    U, bound = 0.4, 2.0
+    p = PlannerParameters(authority_margin=1.0, jerk_margin=1.0, disturbance_bound=bound, model=v)
+    t, psi, r, a = path_arrays(STEP, p, U)
+    a1, a2 = v.tau_max(U) / v.m33, (v.tau_max(U) - bound) / v.m33
+    peak = math.sqrt(2.0 * STEP * a1 * a2 / (a1 + a2))
+    assert t[-1] == pytest.approx(peak / a1 + peak / a2, rel=0.01)
+    assert np.max(r) == pytest.approx(peak, rel=0.01)
+    assert np.max(a) == pytest.approx(a1, rel=1e-6) and np.min(a) == pytest.approx(-a2, rel=1e-6)
+    assert psi[-1] == pytest.approx(STEP, abs=1e-9) and abs(r[-1]) < 1e-9
+    # a bound below what the authority margin leaves changes nothing; one at the authority brakes at the floor
+    assert plan(STEP, PlannerParameters(authority_margin=0.9, disturbance_bound=0.05 * v.tau_max(U)), U) \
+        == plan(STEP, PlannerParameters(authority_margin=0.9), U)
+    huge = PlannerParameters(authority_margin=1.0, jerk_margin=1.0, disturbance_bound=1e3, model=v)
+    assert np.min(path_arrays(STEP, huge, U)[3]) == pytest.approx(-0.25 * a1, rel=1e-6)
+
+
 @pytest.mark.parametrize("U, step_deg", [(0.2, 170), (0.4, 90), (0.8, 45), (1.6, 10)])
 def test_the_path_keeps_its_moment_and_slew_limits_and_stops_on_the_target(U, step_deg):
     p = PlannerParameters()
