@@ -134,12 +134,15 @@ def limits_section(env, out: Path) -> list[str]:
     if not len(part):
         return []
     chosen = best_planner()
-    free = replace(chosen, authority_margin=1.0, jerk_margin=1.0, jerk_margin_long=0.0)
+    from components.models.planner import braking_moment
+    free = replace(chosen, authority_margin=1.0, jerk_margin=1.0, jerk_margin_long=0.0, disturbance_bound=0.0)
     path = np.array([path_band_entry(r.step_deg, r.U, chosen) / r.bound_s for r in part.itertuples()])
     ideal = np.array([path_band_entry(r.step_deg, r.U, free) / r.bound_s for r in part.itertuples()])
     aim = np.array([stop_on_target_ratio(r.step_deg) for r in part.itertuples()])
     loop = part["ratio"].to_numpy(dtype=float)
-    margins = (f"k_a = {chosen.authority_margin:g} and k_j = {chosen.jerk_margin:g}"
+    margins = (f"k_a = {chosen.authority_margin:g}"
+               + (f" (braking with τ̂max − {chosen.disturbance_bound:g} N·m)" if chosen.disturbance_bound else "")
+               + f" and k_j = {chosen.jerk_margin:g}"
                + (f" for a turn that is all slew to {chosen.jerk_margin_long:g} for one that holds the authority"
                   if chosen.jerk_margin_long else ""))
     stop = (part["stop_bound_s"] / part["bound_s"]).to_numpy(dtype=float) if "stop_bound_s" in part else np.array([])
@@ -149,6 +152,7 @@ def limits_section(env, out: Path) -> list[str]:
                  f"{np.median(stop):.3f}). " if len(stop) else "")
     held = [chosen.model.tau_max(U) for U in (0.4, 0.6, 0.8, 1.0)]
     authority_range = f"{min(held):.1f}-{max(held):.1f} N·m"
+    brakes = [braking_moment(chosen, U) / chosen.model.tau_max(U) for U in (0.4, 0.6, 0.8, 1.0)]
     lines = ["### What limits it", "",
              f"- **Stopping on the target, and the margins.** The bound may stop anywhere in the band, so it brakes "
              f"inside it and ends at the band's far edge; a turn that stops on its target enters the band later by "
@@ -163,8 +167,8 @@ def limits_section(env, out: Path) -> list[str]:
              "(\"Margins per manoeuvre\" above). The lag-compensating allocator gives the small steps, whose turn is "
              "all slew, the actuators' full rate, so their jerk margin can be high. What is left is mostly the turns "
              f"that hold the authority at 0.4-1.0 m/s: the disturbance, 1 N·m against {authority_range} of authority "
-             f"there, which braking at k_a = {chosen.authority_margin:g} cannot answer, and the lower jerk margin the "
-             "Monte Carlo's overshoot tail asks of them.", ""]
+             f"there, which the path keeps in hand by braking with {min(brakes):.2f}-{max(brakes):.2f} of the "
+             "authority, and the lower jerk margin the Monte Carlo's overshoot tail asks of them.", ""]
     r = rows(out, "uncertainty", BEST)
     if r is not None and len(r) and "turn.band_held" in r:
         fail = failed(r)

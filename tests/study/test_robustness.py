@@ -226,7 +226,8 @@ def within(m: dict) -> bool:
 def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tmp_path):
     """Not the page's text: the targets measured again on 48 cases of the box. And each claimed
     ingredient matters: without the observer or the governor the same cases miss a target (the
-    mutations the claims must catch; k_a = 1 is caught by the 170 deg turn at 0.3 m/s below)."""
+    mutations the claims must catch; braking with all of the authority is caught by the 170 deg turn
+    at 0.3 m/s below)."""
     m = measured(small_monte_carlo(tmp_path / "as-is"))
     assert within(m), m
     for name, change in (("observer off", {"controller.observer_bandwidth": 0.0}),
@@ -237,9 +238,9 @@ def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tm
 
 def test_the_large_slow_turn_stays_within_the_claimed_worst_ratio(tmp_path):
     """At 0.3 m/s a 170 deg turn, where the damping and the disturbance weigh most, stays within the
-    recommended controller's claimed worst ratio, 1.15 x its bound (1.054 measured). Asking for all
-    of the authority (k_a = 1) takes it to 1.18: the mutation this cell catches (docs/robustness.md,
-    "The lag-compensating allocator")."""
+    recommended controller's claimed worst ratio, 1.15 x its bound (1.111 measured). Braking with all
+    of the authority too (disturbance_bound = 0) takes it to 1.18: the mutation this cell catches
+    (docs/robustness.md, "Margins per manoeuvre")."""
     step_time = robustness.envelope_grid()[2]
     bound = envelope_bounds.compute([0.3], [170], step_time)[0]["bound_s"]
     campaign = small_campaign(tmp_path, "envelope", robustness.BEST,
