@@ -60,14 +60,15 @@ ALLOCATORS = {"_best": {"lag_compensation": True}}
 REFERENCE_MODELS = {
     "_refmodel": {"use_reference_model": True, "wn": 2.0, "rate_max": 0.32, "accel_max": 0.25},
     "_planned": {"use_reference_model": True, "reference_model": "planned"},
-    # Behind the lag-compensating allocator a turn that is all slew can take 0.9 of the actuators'
-    # slew rate, one that holds the authority 0.7 (the Monte Carlo's overshoot tail). A turn speeds up
-    # with all of the authority and brakes with what leaves the design's disturbance, 1 N.m, in hand
-    # (docs/robustness.md, "Margins per manoeuvre"). The feed-forward reads 0.04 s ahead, what the
-    # compensated actuators' step and rate limits leave of their lag ("The lag-compensating allocator").
+    # Behind the lag-compensating allocator every turn takes 0.9 of the actuators' slew rate. A turn
+    # speeds up with all of the authority and brakes with what leaves the design's disturbance, 1 N.m,
+    # in hand; the governor waits for a heading 1 deg behind the path, not 2, so that the SMC does not
+    # turn a lag into rate just before the braking (docs/robustness.md, "Braking with the disturbance
+    # in hand"). The feed-forward reads 0.04 s ahead, what the compensated actuators' step and rate
+    # limits leave of their lag ("The lag-compensating allocator").
     "_best": {"use_reference_model": True, "reference_model": "planned", "authority_margin": 1.0,
-              "disturbance_bound": 1.0, "jerk_margin": 0.9, "jerk_margin_long": 0.7,
-              "T_delta_hat": 0.04, "T_bow_hat": 0.04, "governor_gain": 10.0},
+              "disturbance_bound": 1.0, "jerk_margin": 0.9, "T_delta_hat": 0.04, "T_bow_hat": 0.04,
+              "governor_gain": 10.0, "governor_deadband": 0.0175},
 }
 
 

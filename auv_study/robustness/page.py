@@ -165,10 +165,11 @@ def limits_section(env, out: Path) -> list[str]:
              "The rest is the margins, and the loop needs them: behind the paper's allocator, picked per cell after "
              "the fact from 21 uniform pairs, they reached neither the median nor the worst cell's target "
              "(\"Margins per manoeuvre\" above). The lag-compensating allocator gives the small steps, whose turn is "
-             "all slew, the actuators' full rate, so their jerk margin can be high. What is left is mostly the turns "
-             f"that hold the authority at 0.4-1.0 m/s: the disturbance, 1 N·m against {authority_range} of authority "
-             f"there, which the path keeps in hand by braking with {min(brakes):.2f}-{max(brakes):.2f} of the "
-             "authority, and the lower jerk margin the Monte Carlo's overshoot tail asks of them.", ""]
+             "all slew, the actuators' full rate, so their jerk margin can be high, though not 1 (the 10° steps then "
+             f"overshoot at low speed, \"Braking with the disturbance in hand\"). What is left is mostly the braking: at 0.4-1.0 m/s the "
+             f"disturbance, 1 N·m against {authority_range} of authority there, is kept in hand by braking with "
+             f"{min(brakes):.2f}-{max(brakes):.2f} of the authority, and the turns that hold the authority pay "
+             "for it.", ""]
     r = rows(out, "uncertainty", BEST)
     if r is not None and len(r) and "turn.band_held" in r:
         fail = failed(r)

@@ -226,8 +226,8 @@ def within(m: dict) -> bool:
 def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tmp_path):
     """Not the page's text: the targets measured again on 48 cases of the box. And each claimed
     ingredient matters: without the observer or the governor the same cases miss a target (the
-    mutations the claims must catch; braking with all of the authority is caught by the 170 deg turn
-    at 0.3 m/s below)."""
+    mutations the claims must catch; braking with all of the authority is caught by the envelope's
+    tightest cells below)."""
     m = measured(small_monte_carlo(tmp_path / "as-is"))
     assert within(m), m
     for name, change in (("observer off", {"controller.observer_bandwidth": 0.0}),
@@ -236,15 +236,25 @@ def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tm
         assert not within(broken), (name, broken)
 
 
-def test_the_large_slow_turn_stays_within_the_claimed_worst_ratio(tmp_path):
-    """At 0.3 m/s a 170 deg turn, where the damping and the disturbance weigh most, stays within the
-    recommended controller's claimed worst ratio, 1.15 x its bound (1.111 measured). Braking with all
-    of the authority too (disturbance_bound = 0) takes it to 1.18: the mutation this cell catches
-    (docs/robustness.md, "Margins per manoeuvre")."""
+# The envelope's cells where the recommended controller's claims are tightest (docs/robustness.md):
+# the large slow turn, where the damping and the disturbance weigh most; the 10 deg step at 0.6 m/s,
+# the envelope's largest overshoot; the 45 deg turn at 0.8 m/s, its worst ratio.
+TIGHTEST = [(0.3, 170), (0.6, 10), (0.8, 45)]
+
+
+def test_the_envelope_s_tightest_cells_stay_within_the_claims(tmp_path):
+    """Each holds the band within the claimed worst ratio, 1.15 x its bound, with at most 2 %
+    overshoot. Braking with all of the authority too (disturbance_bound = 0) overshoots the 10 deg
+    step at 0.6 m/s by 2.14 %, and before the 1 deg deadband it took the 170 deg turn at 0.3 m/s to
+    1.18 x: the mutation these cells catch (docs/robustness.md, "Braking with the disturbance in hand")."""
     step_time = robustness.envelope_grid()[2]
-    bound = envelope_bounds.compute([0.3], [170], step_time)[0]["bound_s"]
-    campaign = small_campaign(tmp_path, "envelope", robustness.BEST,
-                              factors={"U": {"values": [0.3]}, "step_deg": {"values": [170]}})
-    campaigns.run(campaign, tmp_path / "run", workers=1, progress=False, announce=lambda *_: None)
-    ratio = float(campaigns.read_rows(tmp_path / "run")["step.settling_1deg_s"].iloc[0]) / bound
-    assert ratio <= robustness.CLAIMS["best_envelope_worst_ratio"], ratio
+    for U, step in TIGHTEST:
+        bound = envelope_bounds.compute([U], [step], step_time)[0]["bound_s"]
+        campaign = small_campaign(tmp_path, "envelope", robustness.BEST,
+                                  factors={"U": {"values": [U]}, "step_deg": {"values": [step]}})
+        campaigns.run(campaign, tmp_path / f"run-{U}-{step}", workers=1, progress=False, announce=lambda *_: None)
+        row = campaigns.read_rows(tmp_path / f"run-{U}-{step}").iloc[0]
+        ratio = float(row["step.settling_1deg_s"]) / bound
+        assert row["step.band_held"] == 1.0, (U, step)
+        assert ratio <= robustness.CLAIMS["best_envelope_worst_ratio"], (U, step, ratio)
+        assert row["step.overshoot_pct"] <= 2.0, (U, step, row["step.overshoot_pct"])
