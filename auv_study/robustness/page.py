@@ -150,9 +150,10 @@ def limits_section(env, out: Path) -> list[str]:
     stop_cost = (f"Stopping on the target itself costs little: the bound of a turn that never passes its target and "
                  f"ends at rest on it is {stop.min():.3f}-{stop.max():.3f} × the band bound (median "
                  f"{np.median(stop):.3f}). " if len(stop) else "")
-    held = [chosen.model.tau_max(U) for U in (0.4, 0.6, 0.8, 1.0)]
+    speeds = (0.4, 0.6, 0.8, 1.0)  # where the turns that hold the authority are slowest against their bound
+    held = [chosen.model.tau_max(U) for U in speeds]
     authority_range = f"{min(held):.1f}-{max(held):.1f} N·m"
-    brakes = [braking_moment(chosen, U) / chosen.model.tau_max(U) for U in (0.4, 0.6, 0.8, 1.0)]
+    brakes = [braking_moment(chosen, U) / tau for U, tau in zip(speeds, held)]
     lines = ["### What limits it", "",
              f"- **Stopping on the target, and the margins.** The bound may stop anywhere in the band, so it brakes "
              f"inside it and ends at the band's far edge; a turn that stops on its target enters the band later by "

@@ -12,9 +12,8 @@ The path is tabulated at plan time; the feed-forward acceleration is read ``lead
 the nominal actuators' lag, so that the moment arrives when the path needs it.
 
 ``jerk_margin_long`` > 0 takes the jerk margin per turn: ``jerk_margin`` for a turn that is all slew,
-``jerk_margin_long`` for one that holds the authority. It is off by default; the recommended
-controller, behind the lag-compensating allocator, takes 0.9 and 0.7 (docs/robustness.md,
-"Margins per manoeuvre").
+``jerk_margin_long`` for one that holds the authority. It is off by default (docs/robustness.md,
+"Margins per manoeuvre"); the recommended controller takes 0.9 for every turn.
 
 ``disturbance_bound`` > 0 brakes with less than the turn speeds up with: at most tau_max_hat(U)
 minus the disturbance moment the design allows for, so that the loop can still brake on time
@@ -64,12 +63,11 @@ class PlannerParameters:
 PLAN_STEP = 0.01  # s, the path's table step
 
 
-def turn(switch: float, moment: float, slew: float, m: VehicleModel, U: float, record: bool = False,
-         brake: float | None = None):
-    """Run the bang-bang turn on the nominal model, braking from ``switch`` (s) with ``brake`` (by
-    default the moment it speeds up with): the heading covered when the rate dies, and the
-    (t, psi, r, accel) rows when ``record``."""
-    brake = moment if brake is None else brake
+def turn(switch: float, moment: float, brake: float, slew: float, m: VehicleModel, U: float,
+         record: bool = False):
+    """Run the bang-bang turn on the nominal model, speeding up with ``moment`` and braking with
+    ``brake`` from ``switch`` (s): the heading covered when the rate dies, and the (t, psi, r, accel)
+    rows when ``record``."""
     t, x, r, tau, releasing = 0.0, 0.0, 0.0, 0.0, False
     rows = [] if record else None
     for _ in range(200_000):
@@ -154,14 +152,14 @@ def plan(distance: float, p: PlannerParameters, U: float):
     if moment <= 0.0 or slew <= 0.0 or d == 0.0:
         return [(0.0, 0.0, 0.0, 0.0)]
     lo, hi = 0.0, 1.0
-    while turn(hi, moment, slew, m, U, brake=brake)[0] < d:  # a switch time that goes too far
+    while turn(hi, moment, brake, slew, m, U)[0] < d:  # a switch time that goes too far
         lo, hi = hi, 2.0 * hi
         if hi > 1e4:
             break
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if turn(mid, moment, slew, m, U, brake=brake)[0] < d else (lo, mid)
-    x, rows = turn(lo, moment, slew, m, U, record=True, brake=brake)
+        lo, hi = (mid, hi) if turn(mid, moment, brake, slew, m, U)[0] < d else (lo, mid)
+    x, rows = turn(lo, moment, brake, slew, m, U, record=True)
     scale = d / x if x > 0 else 1.0  # the last millimetre of the bisection, spread over the path
     return [(t, psi * scale, r * scale, a * scale) for t, psi, r, a in rows]
 

@@ -13,6 +13,7 @@ from orchestrator import campaigns
 
 SPEEDS, STEPS = [0.2, 1.6], [10, 90]
 NEVER = math.inf  # a settling time that never happened: the heading did not hold the band
+OVERSHOOT_PCT = robustness.TARGETS["envelope_overshoot_pct"]  # 2 %, in every cell of the envelope
 
 
 def small_campaign(tmp, kind: str, controller: str, **changes):
@@ -72,7 +73,7 @@ def test_no_controller_beats_the_bound_and_the_recommended_one_stays_near_it(env
             assert t < settle(rows, "smc-ca", U, step), (c, U, step)  # SMC-CA's is finite here (below)
         # the recommended controller's overshoot stays within 2 % in every cell (the planned
         # reference alone overshoots small steps by up to 6 %: the boundary layer's ripple)
-        assert rows["best"].loc[(U, step), "step.overshoot_pct"] <= 2.0, (U, step)
+        assert rows["best"].loc[(U, step), "step.overshoot_pct"] <= OVERSHOOT_PCT, (U, step)
         assert math.isfinite(settle(rows, "smc-ca", U, step)), (U, step)
     # the grid holds the planned reference's worst cell (10 deg at 1.6 m/s, docs/robustness.md),
     # where its claim is tightest
@@ -257,4 +258,4 @@ def test_the_envelope_s_tightest_cells_stay_within_the_claims(tmp_path):
         ratio = float(row["step.settling_1deg_s"]) / bound
         assert row["step.band_held"] == 1.0, (U, step)
         assert ratio <= robustness.CLAIMS["best_envelope_worst_ratio"], (U, step, ratio)
-        assert row["step.overshoot_pct"] <= 2.0, (U, step, row["step.overshoot_pct"])
+        assert row["step.overshoot_pct"] <= OVERSHOOT_PCT, (U, step, row["step.overshoot_pct"])
