@@ -19,6 +19,13 @@ the nominal actuators' lag, so that the moment arrives when the path needs it.
 minus the disturbance moment the design allows for, so that the loop can still brake on time
 whichever way the disturbance pushes, while a turn that speeds up short of the path is caught by
 the governor. The recommended controller speeds up with all of the authority and takes 1 N.m.
+
+``stop_past_target`` > 0 stops the path that far past the target, at most ``stop_past_share`` of the
+turn, and then brings it back in a second, short turn of the same margins. A settling time counts
+from the band's entry: the band bound enters it moving and brakes across it, out to the far edge
+(auv_study/bound.py), and a path that stops on the target leaves that far half unused. Stopping
+past the target inside the band buys part of it back; the share keeps a small step's overshoot
+within its limit. Off by default; the recommended controller stops 0.5 deg and 1 % past.
 """
 from __future__ import annotations
 
@@ -42,6 +49,11 @@ class PlannerParameters:
                                                      "braking asks at most tau_max_hat(U) minus it (and no more "
                                                      "than authority_margin of it); 0: brakes as it speeds up",
                                          min=0.0, max=1e6)
+    stop_past_target: float = parameter(0.0, "rad", "planned: the path stops this far past the target, inside the "
+                                                     "settling band, and then returns to it; 0: stops on the "
+                                                     "target", min=0.0, max=0.1)
+    stop_past_share: float = parameter(0.01, "1", "planned: the path stops past the target by at most this share "
+                                                  "of the turn", min=0.0, max=0.1)
     T_U_hat: float = parameter(1.0, "s", "planned: nominal surge lag, predicting the speed from U_cmd", **GT0)
     T_delta_hat: float = parameter(0.1, "s", "planned: nominal rudder lag (the feed-forward's lead)", **GT0)
     T_bow_hat: float = parameter(0.2, "s", "planned: nominal bow thruster lag (the feed-forward's lead)", **GT0)
@@ -143,7 +155,19 @@ def braking_moment(p: PlannerParameters, U: float) -> float:
 
 
 def plan(distance: float, p: PlannerParameters, U: float):
-    """The path rows (t, psi, r, accel) of the turn by |distance| (rad) at speed U, from psi = 0."""
+    """The path rows (t, psi, r, accel) of the turn by |distance| (rad) at speed U, from psi = 0: out
+    to stop_past_target beyond it (at most stop_past_share of it) and back when that is set."""
+    d = abs(distance)
+    past = min(p.stop_past_target, p.stop_past_share * d)
+    if past <= 0.0:
+        return rest_to_rest(d, p, U)
+    out, back = rest_to_rest(d + past, p, U), rest_to_rest(past, p, U)
+    t_out = out[-1][0]  # at rest past the target: the way back starts there
+    return out[:-1] + [(t_out + t, d + past - x, -r, -a) for t, x, r, a in back]
+
+
+def rest_to_rest(distance: float, p: PlannerParameters, U: float):
+    """The rows (t, psi, r, accel) of the fastest rest-to-rest turn by |distance| (rad) at speed U."""
     m = p.model
     moment = p.authority_margin * m.tau_max(U)
     slew = jerk_margin(p, distance, U) * m.tau_rate_max(U)

@@ -49,6 +49,24 @@ def test_with_a_disturbance_bound_the_path_brakes_with_the_authority_that_leaves
     assert np.min(path_arrays(STEP, huge, U)[3]) == pytest.approx(-0.25 * a1, rel=1e-6)
 
 
+def test_a_path_that_stops_past_the_target_is_two_bang_bang_turns_out_and_back():
+    # undamped, fast actuators: out by S + c in 2 sqrt(m33 (S + c) / tau), back by c in 2 sqrt(m33 c / tau)
+    v = VehicleModel(N_ur=0.0, N_rr=0.0, delta_rate_max=1e4, u_bow_rate_max=1e4)
+    U, past = 0.4, math.radians(0.5)
+    p = PlannerParameters(authority_margin=1.0, jerk_margin=1.0, stop_past_target=past, model=v)
+    t, psi, r, a = path_arrays(STEP, p, U)
+    out, back = (2.0 * math.sqrt(v.m33 * x / v.tau_max(U)) for x in (STEP + past, past))
+    k = int(np.argmax(psi))
+    assert psi[k] == pytest.approx(STEP + past, abs=1e-9) and t[k] == pytest.approx(out, rel=0.01)
+    assert t[-1] - t[k] == pytest.approx(back, abs=0.02)
+    assert np.all(np.diff(psi[:k + 1]) >= -1e-12) and np.all(np.diff(psi[k:]) <= 1e-12)  # out, then back
+    assert psi[-1] == pytest.approx(STEP, abs=1e-9) and abs(r[-1]) < 1e-9
+    assert PlannedPath(0.0, STEP, plan(STEP, p, U)).at(t[-1] + 1.0) == (STEP, 0.0, 0.0)
+    # a small step stops past by its share only: 1 % of 10 deg, not 0.5 deg
+    small = math.radians(10.0)
+    assert np.max(path_arrays(small, p, U)[1]) == pytest.approx(1.01 * small, abs=1e-9)
+
+
 @pytest.mark.parametrize("U, step_deg", [(0.2, 170), (0.4, 90), (0.8, 45), (1.6, 10)])
 def test_the_path_keeps_its_moment_and_slew_limits_and_stops_on_the_target(U, step_deg):
     p = PlannerParameters()
