@@ -238,16 +238,16 @@ def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tm
 
 
 # The envelope's cells where the recommended controller's claims are tightest (docs/robustness.md):
-# the large slow turn, where the damping and the disturbance weigh most; the 10 deg step at 0.6 m/s,
-# the envelope's largest overshoot; the 45 deg turn at 0.8 m/s, its worst ratio.
-TIGHTEST = [(0.3, 170), (0.6, 10), (0.8, 45)]
+# the 10 deg step at 0.4 m/s, the envelope's largest overshoot; the 10 deg step at 0.6 m/s, the one
+# braking with all of the authority overshoots most; the 45 deg turn at 0.8 m/s, its worst ratio.
+TIGHTEST = [(0.4, 10), (0.6, 10), (0.8, 45)]
 
 
 def test_the_envelope_s_tightest_cells_stay_within_the_claims(tmp_path):
     """Each holds the band within the claimed worst ratio, 1.15 x its bound, with at most 2 %
     overshoot. Braking with all of the authority too (disturbance_bound = 0) overshoots the 10 deg
-    step at 0.6 m/s by 2.14 %, and before the 1 deg deadband it took the 170 deg turn at 0.3 m/s to
-    1.18 x: the mutation these cells catch (docs/robustness.md, "Braking with the disturbance in hand")."""
+    step at 0.6 m/s by 3.1 % and at 0.4 m/s by 2.5 %: the mutation these cells catch
+    (docs/robustness.md, "Braking with the disturbance in hand", "The far half of the band")."""
     step_time = robustness.envelope_grid()[2]
     for U, step in TIGHTEST:
         bound = envelope_bounds.compute([U], [step], step_time)[0]["bound_s"]
@@ -259,3 +259,4 @@ def test_the_envelope_s_tightest_cells_stay_within_the_claims(tmp_path):
         assert row["step.band_held"] == 1.0, (U, step)
         assert ratio <= robustness.CLAIMS["best_envelope_worst_ratio"], (U, step, ratio)
         assert row["step.overshoot_pct"] <= OVERSHOOT_PCT, (U, step, row["step.overshoot_pct"])
+
