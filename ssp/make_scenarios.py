@@ -15,10 +15,13 @@ shared structure is written, and a test checks that the committed files are what
                             reference (components/registry.py)
 - campaigns/envelope-laws.json, uncertainty-laws.json: those controllers and the recommended one
                             compared in one file each (a factor with "components", docs/campaigns.md)
+- campaigns/envelope-phases-best.json: the recommended controller's envelope at four phases of
+                            the disturbance, the step after one disturbance period
 """
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -214,6 +217,28 @@ def envelope_calm(controller: str) -> dict:
     return doc
 
 
+# The envelope at four phases of the disturbance. The envelope's own disturbance is zero at its step
+# and the observer has seen nothing there; here the step comes one disturbance period (8 s) in, so
+# that the observer has settled, and at phase 0 the step meets the disturbance as the envelope's
+# does. Each cell's bound is the calm one, which knows no phase.
+PHASES_RAD = [0.0, math.pi / 2, math.pi, 3 * math.pi / 2]
+PHASES_STEP_TIME_S = 8.01
+PHASES_CONTROLLERS = ("best",)
+
+
+def envelope_phases(controller: str) -> dict:
+    doc = envelope(controller)
+    doc.update(name=f"envelope-phases-{controller}",
+               description="The speed envelope at four phases of the scenarios' disturbance (1 N.m, 8 s), the step "
+                           f"{PHASES_STEP_TIME_S:g} s in, after the observer has seen a whole disturbance period; "
+                           "docs/robustness.md.",
+               factors={**doc["factors"], "phase_d": {"values": PHASES_RAD, "label": "disturbance phase", "unit": "rad"}},
+               set={**doc["set"], "plant.phase_d": "phase_d",
+                    "reference.heading_table_deg": f"0 0; {PHASES_STEP_TIME_S} {{step_deg}}"},
+               metrics=[{"name": "step", "kind": "auv.heading_step", "after": PHASES_STEP_TIME_S}])
+    return doc
+
+
 def uncertainty(controller: str) -> dict:
     return {
         "name": f"uncertainty-{controller}",
@@ -291,6 +316,8 @@ def files() -> dict[str, str]:
         out[f"campaigns/uncertainty-{controller}.json"] = json.dumps(uncertainty(controller), indent=2) + "\n"
     for controller in CALM_CONTROLLERS:
         out[f"campaigns/envelope-calm-{controller}.json"] = json.dumps(envelope_calm(controller), indent=2) + "\n"
+    for controller in PHASES_CONTROLLERS:
+        out[f"campaigns/envelope-phases-{controller}.json"] = json.dumps(envelope_phases(controller), indent=2) + "\n"
     for controller in MARGIN_CONTROLLERS:
         out[f"campaigns/margin-{controller}.json"] = json.dumps(margin(controller), indent=2) + "\n"
     for entry in registry.FMUS:

@@ -22,9 +22,11 @@ BEST = "best"
 # and the recommended controller hold under model error: PID-CA and SMC rudder-only already fail to
 # hold the band on the nominal envelope, and the reference model is superseded by the planned
 # reference; their uncertainty files still run on their own (`campaign run`). The margin chart grows
-# the box for the paper's law and the recommended controller.
+# the box for the paper's law and the recommended controller; the envelope at four phases of the
+# disturbance asks whether the recommended controller's envelope holds beyond the envelope's one phase.
 RUNS = {"envelope": tuple(CONTROLLERS), "uncertainty": ("smc-ca", "smc-ca-planned", "best"),
-        "margin": ("smc-ca", "best"), "envelope-calm": ("smc-ca", "smc-ca-planned", "best")}
+        "margin": ("smc-ca", "best"), "envelope-calm": ("smc-ca", "smc-ca-planned", "best"),
+        "envelope-phases": (BEST,)}
 # Each envelope kind's disturbance (the plant's 1 N.m, 8 s sine, or none) and the file of its bounds.
 ENVELOPES = {"envelope": (True, "bounds.csv"), "envelope-calm": (False, "bounds-calm.csv")}
 # The envelope whose cells also get the bound of a turn that stops on its target (16 s a cell more).

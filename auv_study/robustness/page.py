@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from .campaigns import BEST, CONTROLLERS, DOC, ENVELOPES, TARGETS, envelope_bounds, envelope_grid
-from .envelope_page import calm_section, envelope_section
+from .envelope_page import calm_section, envelope_section, phases_section
 from .laws_page import laws_section
 from .results import (authority, best_planner, envelope_table, failed, monte_carlo_stats, nominal_case,
-                      nominal_system, path_band_entry, percentile, rows, stop_on_target_ratio, uncertainty_rows)
+                      nominal_system, path_band_entry, percentile, phases_table, rows, stop_on_target_ratio,
+                      uncertainty_rows)
 from .text import _f
 from .uncertainty_page import margin_section, uncertainty_section
 
@@ -50,7 +51,10 @@ def write(out: Path, doc: Path = DOC, figures: Path | None = None) -> Path:
         import shutil
         shutil.copyfile(out / ENVELOPES["envelope-calm"][1], figures / ENVELOPES["envelope-calm"][1])
         body = calm_section(calm, [c for c in CONTROLLERS if (calm["controller"] == c).any()]) + body
-    lines = targets_section(env, mc_stats, calm) + limits_section(env, out) + body
+    phases = phases_table(out)
+    if phases is not None:
+        body = phases_section(phases, env, step_time) + body
+    lines = targets_section(env, mc_stats, calm, phases) + limits_section(env, out) + body
     text = doc.read_text() if doc.is_file() else "# The study beyond the paper\n\n" + RESULTS_MARK + "\n"
     head = text.split(RESULTS_MARK)[0]
     doc.write_text(head + RESULTS_MARK + "\n\n" + GENERATED_NOTE + "\n\n" + "\n".join(lines).rstrip() + "\n")
@@ -63,7 +67,7 @@ GENERATED_NOTE = ("Regenerate with `python -m auv_study robustness` (runs or res
                   "`--report-only` rewrites from the results already there).")
 
 
-def targets_section(env, mc_stats: dict, calm=None) -> list[str]:
+def targets_section(env, mc_stats: dict, calm=None, phases=None) -> list[str]:
     """Issue 17's targets for the recommended controller beside what the campaigns measured."""
     from ..bound import minimum_settling_time
     from ..paper import S3_SPEED, S3_TURN_RAD, WINDOWS
@@ -100,6 +104,14 @@ def targets_section(env, mc_stats: dict, calm=None) -> list[str]:
         cover = q["step.overshoot_pct"].to_numpy(dtype=float)
         rows.insert(7, ("envelope without the disturbance: overshoot in every cell", f"≤ {t['envelope_overshoot_pct']:g} %",
                         f"max {cover.max():.2f} %", cover.max() <= t["envelope_overshoot_pct"]))
+    if phases is not None:  # the envelope's overshoot and band targets, at every phase of the disturbance
+        over = phases["step.overshoot_pct"].to_numpy(dtype=float)
+        rows += [("envelope at four phases of the disturbance: overshoot in every cell", f"≤ {t['envelope_overshoot_pct']:g} %",
+                  f"max {over.max():.2f} %; {int((over > t['envelope_overshoot_pct']).sum())} of {len(over)} cells over",
+                  over.max() <= t["envelope_overshoot_pct"]),
+                 ("envelope at four phases of the disturbance: cells that hold the band", "all",
+                  f"{int((phases['step.band_held'] == 1.0).sum())} of {len(phases)}",
+                  bool((phases["step.band_held"] == 1.0).all()))]
     if BEST in mc_stats:
         m = mc_stats[BEST]
         rows += [("Monte Carlo: failures", f"{t['mc_failures']}", f"{m['failures']} of {m['cases']}",
@@ -154,14 +166,19 @@ def limits_section(env, out: Path) -> list[str]:
     held = [chosen.model.tau_max(U) for U in speeds]
     authority_range = f"{min(held):.1f}-{max(held):.1f} N·m"
     brakes = [braking_moment(chosen, U) / tau for U, tau in zip(speeds, held)]
+    past = (f"The path stops {math.degrees(chosen.stop_past_target):.2g}° past the target (at most "
+            f"{100 * chosen.stop_past_share:g} % of the turn) and comes back, so it uses part of that far half. "
+            if chosen.stop_past_target > 0.0 else "")
     lines = ["### What limits it", "",
-             f"- **Stopping on the target, and the margins.** The bound may stop anywhere in the band, so it brakes "
+             f"- **The band's far half, and the margins.** The bound may stop anywhere in the band, so it brakes "
              f"inside it and ends at the band's far edge; a turn that stops on its target enters the band later by "
              f"itself: for an ideal double integrator by {aim.min():.3f}-{aim.max():.3f} × (median {np.median(aim):.3f}; "
-             f"the most for the 10° steps). The planned path alone, before any closed loop, enters the band at a "
+             f"the most for the 10° steps). " + past +
+             f"The planned path alone, before any closed loop, enters the band at a "
              f"median {np.median(path):.3f} × the bound (worst {path.max():.3f}) with its margins, {margins}; with "
-             f"none (k_a = k_j = 1) it would be {np.median(ideal):.3f} × (the rest: stopping on the target and the "
-             f"actuators' lag that the bound models). The closed loop adds a median {np.median(loop / path):.3f} ×. "
+             f"none (k_a = k_j = 1, D̄ = 0) it would be {np.median(ideal):.3f} × (the rest: the far half it leaves "
+             f"unused and the actuators' lag that the bound models). The closed loop adds a median "
+             f"{np.median(loop / path):.3f} ×. "
              + stop_cost +
              "The rest is the margins, and the loop needs them: behind the paper's allocator, picked per cell after "
              "the fact from 21 uniform pairs, they reached neither the median nor the worst cell's target "

@@ -48,6 +48,18 @@ def envelope_table(out: Path, kind: str = "envelope"):
     return table
 
 
+def phases_table(out: Path):
+    """The recommended controller's envelope at four disturbance phases, one row per (phase, U, step),
+    with each cell's calm bound (it knows no phase) and settling / that bound; None if not run."""
+    r = rows(out, "envelope-phases", BEST)
+    if r is None or not (out / ENVELOPES["envelope-calm"][1]).is_file():
+        return None
+    calm = envelope_bounds(out, kind="envelope-calm")[["U", "step_deg", "bound_s"]]
+    table = r.merge(calm.rename(columns={"bound_s": "calm_bound_s"}), on=["U", "step_deg"], how="left")
+    table["calm_ratio"] = table["step.settling_1deg_s"] / table["calm_bound_s"]
+    return table
+
+
 def failed(r):
     """Boolean per Monte Carlo row: a step did not hold the band (never settled with the 5 s hold,
     or not inside it for a whole disturbance period at its window's end), the heading ended off, or

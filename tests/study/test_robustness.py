@@ -260,3 +260,29 @@ def test_the_envelope_s_tightest_cells_stay_within_the_claims(tmp_path):
         assert ratio <= robustness.CLAIMS["best_envelope_worst_ratio"], (U, step, ratio)
         assert row["step.overshoot_pct"] <= OVERSHOOT_PCT, (U, step, row["step.overshoot_pct"])
 
+
+def phase_cell(tmp, U: float, step: float, phase: float, set_more=None):
+    """One cell of the envelope at four phases (the step one disturbance period in), run as shipped
+    with ``set_more`` applied: its metrics."""
+    doc = json.loads(robustness.campaign_file("envelope-phases", robustness.BEST).read_text())
+    name = "-".join(f"{x:g}" for x in (U, step, phase)) + ("-changed" if set_more else "")
+    (tmp / name).mkdir(parents=True)
+    campaign = small_campaign(tmp / name, "envelope-phases", robustness.BEST, set={**doc["set"], **(set_more or {})},
+                              factors={"U": {"values": [U]}, "step_deg": {"values": [step]},
+                                       "phase_d": {"values": [phase]}})
+    campaigns.run(campaign, tmp / name / "run", workers=1, progress=False, announce=lambda *_: None)
+    return campaigns.read_rows(tmp / name / "run").iloc[0]
+
+
+def test_at_another_phase_of_the_disturbance_the_small_slow_step_keeps_its_overshoot(tmp_path):
+    """The 20 deg step at 0.3 m/s at phase 3 pi / 2, after the observer has settled: the disturbance
+    holds back the turn's speed-up and pushes during its braking. The governor slows the path's
+    clock from the first lag, so the step holds the band within 2 % overshoot; a governor that
+    waits for 0.5 deg of lag lets the SMC turn the lag into rate, and it overshoots by more than 4 %
+    (docs/robustness.md, "The far half of the band")."""
+    U, step, phase = 0.3, 20.0, 1.5 * math.pi
+    row = phase_cell(tmp_path, U, step, phase)
+    assert row["step.band_held"] == 1.0
+    assert row["step.overshoot_pct"] <= OVERSHOOT_PCT, row["step.overshoot_pct"]
+    waits = phase_cell(tmp_path, U, step, phase, {"reference.governor_deadband": math.radians(0.5)})
+    assert waits["step.overshoot_pct"] > 2.0 * OVERSHOOT_PCT, waits["step.overshoot_pct"]
