@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import figures
-from .campaigns import BEST, CONTROLLERS
+from .campaigns import BEST, CONTROLLERS, TARGETS
 from .text import _f
 
 
@@ -96,7 +96,7 @@ def phase_name(phase_rad: float) -> str:
 def phases_section(phases, env, step_time: float) -> list[str]:
     """The recommended controller's envelope at four disturbance phases, each cell against its calm
     bound; the envelope's own phase first, for comparison."""
-    best = env[env["controller"] == BEST] if env is not None else None
+    limit = TARGETS["envelope_overshoot_pct"]
     lines = ["### The envelope at four phases of the disturbance", "",
              "The envelope's disturbance is zero at its step, and there the observer has seen nothing yet. Here the "
              "recommended controller turns one disturbance period in, after the observer has settled, at four phases "
@@ -104,23 +104,23 @@ def phases_section(phases, env, step_time: float) -> list[str]:
              "against the calm bound, which knows no phase (the disturbed bound knows the phase in advance, and "
              "each of the three other phases would take 48 more optimal control problems).", "",
              "| disturbance phase at the start | median settling / calm bound | worst cell | overshoot max (%) | "
-             "cells with overshoot > 2 % | cells that hold the band |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+             f"cells with overshoot > {limit:g} % | cells that hold the band |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
 
-    def row(label, part, ratio_col):
-        ratio = part[ratio_col].to_numpy(dtype=float)
+    def row(label, part, name_phase=False):
+        ratio = part["calm_ratio"].to_numpy(dtype=float)
         ratio = np.where(np.isfinite(ratio), ratio, np.inf)
         worst = part.iloc[int(np.argmax(ratio))]
         over = part["step.overshoot_pct"].to_numpy(dtype=float)
-        where = f"{worst['U']:g} m/s, {worst['step_deg']:g}°" + (f", {phase_name(worst['phase_d'])}"
-                                                                 if "phase_d" in part and label.startswith("all") else "")
+        where = f"{worst['U']:g} m/s, {worst['step_deg']:g}°" + (f", {phase_name(worst['phase_d'])}" if name_phase else "")
         return (f"| {label} | {_f(float(np.median(ratio)), '{:.3f}')} | {_f(float(ratio.max()), '{:.3f}')} ({where}) | "
-                f"{_f(float(over.max()), '{:.2f}')} | {int((over > 2.0).sum())} of {len(part)} | "
+                f"{_f(float(over.max()), '{:.2f}')} | {int((over > limit).sum())} of {len(part)} | "
                 f"{int((part['step.band_held'] == 1.0).sum())} of {len(part)} |")
-    if best is not None and len(best) and "calm_ratio" in best:
-        lines.append(row(f"the envelope itself (0, the step at {step_time:g} s)", best, "calm_ratio"))
+    best = env[env["controller"] == BEST]
+    if len(best) and "calm_ratio" in best:
+        lines.append(row(f"the envelope itself (0, the step at {step_time:g} s)", best))
     for phase, part in phases.groupby("phase_d", sort=True):
-        lines.append(row(phase_name(float(phase)), part, "calm_ratio"))
-    lines.append(row("all four", phases, "calm_ratio"))
+        lines.append(row(phase_name(float(phase)), part))
+    lines.append(row("all four", phases, name_phase=True))
     return lines + [""]
 
 
