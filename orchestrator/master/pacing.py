@@ -6,8 +6,9 @@ measured on the monotonic clock from the start of the loop, so the error of one 
 to the next: over the whole run the pace does not drift.
 
 The achieved factor is measured over a sliding window of the last ``WINDOW_S`` of wall time. A run
-that cannot keep up (behind its deadline and slower than asked over the window) is said once, with
-the measured factor, and goes on as fast as it can; a run more than ``REBASE_S`` behind takes its
+that cannot keep up (behind its deadline and slower than asked over the window; a run shorter than
+a window, over the whole run and more than ``JITTER_S`` behind at its end) is said once, with the
+measured factor, and goes on as fast as it can; a run more than ``REBASE_S`` behind takes its
 late start as the new origin, so that it does not race afterwards to make the time up.
 
 Pause, resume and a new factor come from another thread (the live server's playback control):
@@ -25,6 +26,9 @@ from .observers import Observer
 WINDOW_S = 2.0      # the sliding window of the measured factor (wall seconds)
 REBASE_S = 1.0      # behind by more: the late time becomes the new origin
 SLOW_MARGIN = 0.98  # slower than this share of the factor over a full window: said once
+JITTER_S = 0.02     # a run shorter than a window whose last step is this late still kept up: one
+                    # scheduling delay of a shared host (5-10 ms, tests/master/test_live.py) is 2 %
+                    # of a 0.5 s run, and says nothing of whether the run can keep its pace
 
 
 class Pacer(Observer):
@@ -106,7 +110,9 @@ class Pacer(Observer):
         self.end = (now, t)
         if k == self.steps and not self.slow_said:  # a run shorter than a window: judged whole
             achieved = self.achieved()
-            if achieved is not None and achieved < SLOW_MARGIN * factor and math.isfinite(factor):
+            late = now - deadline
+            if (achieved is not None and achieved < SLOW_MARGIN * factor and late > JITTER_S
+                    and math.isfinite(factor)):
                 self._slow(factor, achieved, "over the whole run")
 
     def _measure(self, now: float, t: float, factor: float) -> None:

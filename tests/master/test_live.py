@@ -113,10 +113,33 @@ def test_the_cli_refuses_a_real_time_factor_that_is_not_positive_naming_the_opti
 
 
 def test_the_cli_summary_gives_the_factor_asked_and_achieved(tmp_path):
-    run = _cli("run", SCENARIO1, "--stop-time", "2", "--realtime", "4", "-o", tmp_path / "s.mcap", "-q")
+    # 2 s of wall time: one 10 ms scheduling delay at the last step is 0.5 % of it (at 0.5 s it was
+    # 2 %, and a fresh-clone CI run measured 3.918x)
+    run = _cli("run", SCENARIO1, "--stop-time", "8", "--realtime", "4", "-o", tmp_path / "s.mcap", "-q")
     assert run.returncode == 0, run.stderr
     achieved = float(run.stdout.split("paced at 4x, achieved ")[1].split("x")[0])
-    assert abs(achieved - 4.0) < 0.08, run.stdout
+    assert abs(achieved - 4.0) < 0.08 and "could not keep up" not in run.stdout, run.stdout
+
+
+class _Steps:
+    steps = 20  # 0.2 s at real time, shorter than the pacer's 2 s window: judged over the whole run
+
+
+@pytest.mark.parametrize("delay, slow", [(0.008, False), (0.15, True)])
+def test_a_short_run_late_only_by_a_scheduling_delay_at_its_end_still_kept_up(delay, slow):
+    """A delay before the last step: 8 ms is the host's jitter (4 % of the run, so a whole-run
+    factor alone would call it slow) and the run kept up; 150 ms is a run that fell behind, said
+    once, its factor 0.2 s simulated over 0.2 + 0.15 s of wall time."""
+    from orchestrator.master.pacing import Pacer
+    said = []
+    pacer = Pacer(1.0, say=said.append)
+    pacer.started(_Steps())
+    for k in range(_Steps.steps + 1):
+        if k == _Steps.steps:
+            time.sleep(0.01 + delay)  # the step's own 10 ms, then the delay past its deadline
+        pacer.stepped(k, 0.01 * k)
+    assert len(said) == int(slow), said
+    assert pacer.achieved() == pytest.approx(0.2 / (0.2 + delay), rel=0.02)
 
 
 # --- the live server, with a client nobody here wrote -------------------------------------------
