@@ -18,7 +18,11 @@ the nominal actuators' lag, so that the moment arrives when the path needs it.
 ``disturbance_bound`` > 0 brakes with less than the turn speeds up with: at most tau_max_hat(U)
 minus the disturbance moment the design allows for, so that the loop can still brake on time
 whichever way the disturbance pushes, while a turn that speeds up short of the path is caught by
-the governor. The recommended controller speeds up with all of the authority and takes 1 N.m.
+the governor. ``disturbance_share_long`` < 1 keeps only that share of it in a turn that holds the
+authority, blended like the jerk margin: the reserve is what keeps a short turn's overshoot, and in
+a long one the path's own stop past the target is most of it (docs/robustness.md, "The reserve
+per manoeuvre"). The recommended controller speeds up with all of the authority and keeps 1 N.m
+in the turns that are all slew, none in those that hold the authority.
 
 ``stop_past_target`` > 0 stops the path that far past the target, at most ``stop_past_share`` of the
 turn, and then brings it back in a second, short turn of the same margins. A settling time counts
@@ -49,6 +53,10 @@ class PlannerParameters:
                                                      "braking asks at most tau_max_hat(U) minus it (and no more "
                                                      "than authority_margin of it); 0: brakes as it speeds up",
                                          min=0.0, max=1e6)
+    disturbance_share_long: float = parameter(1.0, "1", "planned: share of disturbance_bound kept by a turn that "
+                                                        "holds its moment at the authority (bang-bang time >= 7 "
+                                                        "slew times), blended from all of it at 5 or fewer; 1: "
+                                                        "every turn keeps all of it", min=0.0, max=1.0)
     stop_past_target: float = parameter(0.0, "rad", "planned: the path stops this far past the target, inside the "
                                                      "settling band, and then returns to it; 0: stops on the "
                                                      "target", min=0.0, max=0.1)
@@ -125,18 +133,23 @@ def turn(switch: float, moment: float, brake: float, slew: float, m: VehicleMode
 SLEW_ONLY, HOLDING = 5.0, 7.0
 
 
-def jerk_margin(p: PlannerParameters, distance: float, U: float) -> float:
-    """The jerk margin of the turn by |distance| (rad) at speed U, from the nominal model alone."""
-    if p.jerk_margin_long <= 0.0:
-        return p.jerk_margin
+def holding_weight(p: PlannerParameters, distance: float, U: float) -> float:
+    """0 for a turn by |distance| (rad) at speed U that is all slew, 1 for one that holds the
+    authority, linear between: from the nominal model alone."""
     m = p.model
     moment = p.authority_margin * m.tau_max(U)
     slew = m.tau_rate_max(U)
     if moment <= 0.0 or slew <= 0.0:
-        return p.jerk_margin
+        return 0.0
     slew_times = bang_bang_time(m.m33, distance, moment) / (moment / slew)
-    w = min(1.0, max(0.0, (slew_times - SLEW_ONLY) / (HOLDING - SLEW_ONLY)))
-    return p.jerk_margin + w * (p.jerk_margin_long - p.jerk_margin)
+    return min(1.0, max(0.0, (slew_times - SLEW_ONLY) / (HOLDING - SLEW_ONLY)))
+
+
+def jerk_margin(p: PlannerParameters, distance: float, U: float) -> float:
+    """The jerk margin of the turn by |distance| (rad) at speed U, from the nominal model alone."""
+    if p.jerk_margin_long <= 0.0:
+        return p.jerk_margin
+    return p.jerk_margin + holding_weight(p, distance, U) * (p.jerk_margin_long - p.jerk_margin)
 
 
 # Where the disturbance bound takes (nearly) all of the authority the path still brakes with this
@@ -144,14 +157,18 @@ def jerk_margin(p: PlannerParameters, distance: float, U: float) -> float:
 BRAKE_FLOOR = 0.25
 
 
-def braking_moment(p: PlannerParameters, U: float) -> float:
-    """The moment the path brakes with at speed U: authority_margin x tau_max_hat(U), less where it
-    would not leave disturbance_bound in hand (never below BRAKE_FLOOR of the authority)."""
+def braking_moment(p: PlannerParameters, U: float, distance: float) -> float:
+    """The moment the turn by |distance| (rad) brakes with at speed U: authority_margin x
+    tau_max_hat(U), less where it would not leave the turn's disturbance reserve in hand (never
+    below BRAKE_FLOOR of the authority)."""
     tau_max = p.model.tau_max(U)
     moment = p.authority_margin * tau_max
-    if p.disturbance_bound <= 0.0:
+    reserve = p.disturbance_bound
+    if reserve > 0.0 and p.disturbance_share_long < 1.0:
+        reserve *= 1.0 + holding_weight(p, distance, U) * (p.disturbance_share_long - 1.0)
+    if reserve <= 0.0:
         return moment
-    return min(moment, max(tau_max - p.disturbance_bound, BRAKE_FLOOR * tau_max))
+    return min(moment, max(tau_max - reserve, BRAKE_FLOOR * tau_max))
 
 
 def plan(distance: float, p: PlannerParameters, U: float):
@@ -171,8 +188,8 @@ def rest_to_rest(distance: float, p: PlannerParameters, U: float):
     m = p.model
     moment = p.authority_margin * m.tau_max(U)
     slew = jerk_margin(p, distance, U) * m.tau_rate_max(U)
-    brake = braking_moment(p, U)
     d = abs(distance)
+    brake = braking_moment(p, U, d)
     if moment <= 0.0 or slew <= 0.0 or d == 0.0:
         return [(0.0, 0.0, 0.0, 0.0)]
     lo, hi = 0.0, 1.0

@@ -49,6 +49,50 @@ def test_with_a_disturbance_bound_the_path_brakes_with_the_authority_that_leaves
     assert np.min(path_arrays(STEP, huge, U)[3]) == pytest.approx(-0.25 * a1, rel=1e-6)
 
 
+def path_brake(distance, params, U):
+    """The largest braking moment the path asks, damping included (as path_slew reads the rows)."""
+    m = params.model
+    t, psi, r, a = path_arrays(distance, params, U)
+    moment = m.m33 * a + np.array([m.d33(U, x) * x for x in r])
+    return -np.min(moment[:-2])
+
+
+def test_a_turn_that_holds_the_authority_keeps_only_its_share_of_the_disturbance_reserve():
+    # undamped, fast actuators: every turn holds the authority, and with share 0 the turn is the
+    # symmetric bang-bang, 2 sqrt(m33 S / tau), whatever the bound; with share 0.5 it brakes at
+    # (tau - D / 2) / m33, the asymmetric turn of the test above
+    fast = VehicleModel(N_ur=0.0, N_rr=0.0, delta_rate_max=1e4, u_bow_rate_max=1e4)
+    U, bound = 0.4, 2.0
+    tau = fast.tau_max(U)
+    none = PlannerParameters(authority_margin=1.0, jerk_margin=1.0, disturbance_bound=bound, disturbance_share_long=0.0,
+                             model=fast)
+    t, psi, r, a = path_arrays(STEP, none, U)
+    assert t[-1] == pytest.approx(2.0 * math.sqrt(fast.m33 * STEP / tau), rel=0.01)
+    half = PlannerParameters(authority_margin=1.0, jerk_margin=1.0, disturbance_bound=bound, disturbance_share_long=0.5,
+                             model=fast)
+    t, psi, r, a = path_arrays(STEP, half, U)
+    a1, a2 = tau / fast.m33, (tau - 0.5 * bound) / fast.m33
+    peak = math.sqrt(2.0 * STEP * a1 * a2 / (a1 + a2))
+    assert t[-1] == pytest.approx(peak / a1 + peak / a2, rel=0.01) and np.min(a) == pytest.approx(-a2, rel=1e-6)
+    # the nominal actuators: a 10 deg turn at 0.4 m/s is all slew (under 5 slew times, the jerk
+    # margin's test) and keeps all of the reserve, a 90 deg one holds the authority and keeps none,
+    # a 20 deg one (between 5 and 7) keeps the share its slew times give, linearly
+    p = PlannerParameters(authority_margin=1.0, jerk_margin=0.9, disturbance_bound=1.0, disturbance_share_long=0.0)
+    m = p.model
+    tau, full = m.tau_max(U), m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max
+    assert path_brake(math.radians(10), p, U) == pytest.approx(tau - 1.0, rel=0.01)
+    assert path_brake(STEP, p, U) == pytest.approx(tau, rel=0.01)
+    slew_times = 2.0 * math.sqrt(m.m33 * math.radians(20) / tau) / (tau / full)
+    assert 5.0 < slew_times < 7.0
+    keeps = 1.0 - (slew_times - 5.0) / 2.0
+    assert path_brake(math.radians(20), p, U) == pytest.approx(tau - keeps, rel=0.01)
+    # share 1 (the default): every turn keeps all of it, the planner before the share
+    assert plan(STEP, PlannerParameters(disturbance_bound=1.0), U) == \
+        plan(STEP, PlannerParameters(disturbance_bound=1.0, disturbance_share_long=1.0), U)
+    assert path_brake(STEP, PlannerParameters(authority_margin=1.0, jerk_margin=0.9, disturbance_bound=1.0), U) \
+        == pytest.approx(tau - 1.0, rel=0.01)
+
+
 def test_a_path_that_stops_past_the_target_is_two_bang_bang_turns_out_and_back():
     # undamped, fast actuators: out by S + c in 2 sqrt(m33 (S + c) / tau), back by c in 2 sqrt(m33 c / tau)
     v = VehicleModel(N_ur=0.0, N_rr=0.0, delta_rate_max=1e4, u_bow_rate_max=1e4)
