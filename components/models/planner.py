@@ -13,7 +13,7 @@ the nominal actuators' lag, so that the moment arrives when the path needs it.
 
 ``jerk_margin_long`` > 0 takes the jerk margin per turn: ``jerk_margin`` for a turn that is all slew,
 ``jerk_margin_long`` for one that holds the authority. It is off by default (docs/robustness.md,
-"Margins per manoeuvre"); the recommended controller takes 0.9 for every turn.
+"Margins per manoeuvre"); the recommended controller takes 0.9 and 0.95.
 
 ``disturbance_bound`` > 0 brakes with less than the turn speeds up with: at most tau_max_hat(U)
 minus the disturbance moment the design allows for, so that the loop can still brake on time
@@ -46,16 +46,16 @@ class PlannerParameters:
     jerk_margin: float = parameter(0.6, "1", "planned: share of the actuators' moment slew rate the path demands",
                                    min=1e-3, max=1.0)
     jerk_margin_long: float = parameter(0.0, "1", "planned: the jerk margin of a turn that holds its moment at the "
-                                                  "authority (bang-bang time >= 7 slew times), blended from "
-                                                  "jerk_margin at 5 or fewer; 0: jerk_margin for every turn",
+                                                  "authority (bang-bang time >= 8 slew times), blended from "
+                                                  "jerk_margin at 6 or fewer; 0: jerk_margin for every turn",
                                         min=0.0, max=1.0)
     disturbance_bound: float = parameter(0.0, "N.m", "planned: the disturbance moment the design allows for; "
                                                      "braking asks at most tau_max_hat(U) minus it (and no more "
                                                      "than authority_margin of it); 0: brakes as it speeds up",
                                          min=0.0, max=1e6)
     disturbance_share_long: float = parameter(1.0, "1", "planned: share of disturbance_bound kept by a turn that "
-                                                        "holds its moment at the authority (bang-bang time >= 7 "
-                                                        "slew times), blended from all of it at 5 or fewer; 1: "
+                                                        "holds its moment at the authority (bang-bang time >= 8 "
+                                                        "slew times), blended from all of it at 6 or fewer; 1: "
                                                         "every turn keeps all of it", min=0.0, max=1.0)
     stop_past_target: float = parameter(0.0, "rad", "planned: the path stops this far past the target, inside the "
                                                      "settling band, and then returns to it; 0: stops on the "
@@ -129,8 +129,10 @@ def turn(switch: float, moment: float, brake: float, slew: float, m: VehicleMode
 # A turn shorter than SLEW_ONLY slew times (its bang-bang time over the time the moment takes to
 # slew to the authority) is all slew, with no hold at the authority in which the loop can recover
 # what the actuators' lag rounds off each corner: it takes jerk_margin. From HOLDING slew times on
-# it takes jerk_margin_long (docs/robustness.md, "Margins per manoeuvre").
-SLEW_ONLY, HOLDING = 5.0, 7.0
+# it takes jerk_margin_long (docs/robustness.md, "Margins per manoeuvre"). 6 and 8, not 5 and 7: the
+# 20 deg steps at 0.6-0.8 m/s (6.7 slew times) hold the authority only briefly, and taken as
+# holding they overshoot 2.0 % with the long margin and no reserve ("The reserve per manoeuvre").
+SLEW_ONLY, HOLDING = 6.0, 8.0
 
 
 def holding_weight(p: PlannerParameters, distance: float, U: float) -> float:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from components.models.physics import VehicleModel
-from components.models.planner import PlannedPath, PlannerParameters, jerk_margin, plan
+from components.models.planner import HOLDING, SLEW_ONLY, PlannedPath, PlannerParameters, jerk_margin, plan
 from fmu_harness import FmuUnderTest, fmu_path
 
 STEP = math.radians(90.0)
@@ -74,18 +74,18 @@ def test_a_turn_that_holds_the_authority_keeps_only_its_share_of_the_disturbance
     a1, a2 = tau / fast.m33, (tau - 0.5 * bound) / fast.m33
     peak = math.sqrt(2.0 * STEP * a1 * a2 / (a1 + a2))
     assert t[-1] == pytest.approx(peak / a1 + peak / a2, rel=0.01) and np.min(a) == pytest.approx(-a2, rel=1e-6)
-    # the nominal actuators: a 10 deg turn at 0.4 m/s is all slew (under 5 slew times, the jerk
-    # margin's test) and keeps all of the reserve, a 90 deg one holds the authority and keeps none,
-    # a 20 deg one (between 5 and 7) keeps the share its slew times give, linearly
+    # the nominal actuators: a 10 deg turn at 0.4 m/s is all slew (under SLEW_ONLY slew times, the
+    # jerk margin's test) and keeps all of the reserve, a 90 deg one holds the authority and keeps
+    # none, a 25 deg one (between SLEW_ONLY and HOLDING) keeps the share its slew times give, linearly
     p = PlannerParameters(authority_margin=1.0, jerk_margin=0.9, disturbance_bound=1.0, disturbance_share_long=0.0)
     m = p.model
     tau, full = m.tau_max(U), m.b_rudder(U) * m.delta_rate_max + m.b_bow(U) * m.u_bow_rate_max
     assert path_brake(math.radians(10), p, U) == pytest.approx(tau - 1.0, rel=0.01)
     assert path_brake(STEP, p, U) == pytest.approx(tau, rel=0.01)
-    slew_times = 2.0 * math.sqrt(m.m33 * math.radians(20) / tau) / (tau / full)
-    assert 5.0 < slew_times < 7.0
-    keeps = 1.0 - (slew_times - 5.0) / 2.0
-    assert path_brake(math.radians(20), p, U) == pytest.approx(tau - keeps, rel=0.01)
+    slew_times = 2.0 * math.sqrt(m.m33 * math.radians(25) / tau) / (tau / full)
+    assert SLEW_ONLY < slew_times < HOLDING
+    keeps = 1.0 - (slew_times - SLEW_ONLY) / (HOLDING - SLEW_ONLY)
+    assert path_brake(math.radians(25), p, U) == pytest.approx(tau - keeps, rel=0.01)
     # share 1 (the default): every turn keeps all of it, the planner before the share
     assert plan(STEP, PlannerParameters(disturbance_bound=1.0), U) == \
         plan(STEP, PlannerParameters(disturbance_bound=1.0, disturbance_share_long=1.0), U)
@@ -193,10 +193,10 @@ def test_a_turn_that_is_all_slew_keeps_the_short_jerk_margin_and_a_long_one_take
 
     def slew_times(step_deg):  # the turn's bang-bang time over the time its moment takes to slew
         return 2.0 * math.sqrt(m.m33 * math.radians(step_deg) / moment) / (moment / full)
-    assert slew_times(10) < 5.0 < slew_times(20) < 7.0 < slew_times(90)
+    assert slew_times(10) < SLEW_ONLY < slew_times(20) < HOLDING < slew_times(90)
     assert path_slew(math.radians(10), p, U) == pytest.approx(0.6 * full, rel=0.02)
     assert path_slew(math.radians(90), p, U) == pytest.approx(0.9 * full, rel=0.02)
-    between = 0.6 + 0.3 * (slew_times(20) - 5.0) / 2.0
+    between = 0.6 + 0.3 * (slew_times(20) - SLEW_ONLY) / (HOLDING - SLEW_ONLY)
     assert jerk_margin(p, math.radians(20), U) == pytest.approx(between, rel=1e-12)
     assert path_slew(math.radians(20), p, U) == pytest.approx(between * full, rel=0.02)
     # jerk_margin_long = 0: every turn takes jerk_margin, the path of the uniform planner

@@ -238,17 +238,17 @@ def test_a_small_monte_carlo_re_measures_the_recommended_controller_s_targets(tm
 
 
 # The envelope's cells where the recommended controller's claims are tightest (docs/robustness.md):
-# the 20 deg step at 0.6 m/s, the envelope's largest overshoot; the 10 deg step at 0.6 m/s, the one
+# the 10 deg step at 0.4 m/s, the envelope's largest overshoot; the 10 deg step at 0.6 m/s, the one
 # braking with all of the authority in every turn overshoots most; the 10 deg step at 1.6 m/s, its
 # worst ratio.
-TIGHTEST = [(0.6, 20), (0.6, 10), (1.6, 10)]
+TIGHTEST = [(0.4, 10), (0.6, 10), (1.6, 10)]
 
 
 def test_the_envelope_s_tightest_cells_stay_within_the_claims(tmp_path):
     """Each holds the band within the claimed worst ratio, 1.15 x its bound, with at most 2 %
     overshoot. Braking with all of the authority in the turns that are all slew too
-    (disturbance_bound = 0) overshoots the 10 deg step at 0.6 m/s by 3.1 % and the 20 deg one by
-    2.1 %: the mutation these cells catch (docs/robustness.md, "Braking with the disturbance in
+    (disturbance_bound = 0) overshoots the 10 deg step at 0.6 m/s by 3.1 % and at 0.4 m/s by
+    2.5 %: the mutation these cells catch (docs/robustness.md, "Braking with the disturbance in
     hand", "The reserve per manoeuvre")."""
     step_time = robustness.envelope_grid()[2]
     for U, step in TIGHTEST:

@@ -1,7 +1,8 @@
 """The runs stay what they were: every output and local of scenarios 1, 2 and 3 and of the
 recommended controller, against trajectories stored before the work on the cost of a step
 (tests/fixtures/trajectories.npz, every 20th step, made at commit 911bded by ``store()``; the
-recommended controller's stored again when its path's clock and jerk margins changed, issue 30).
+recommended controller's stored again when its path's clock, jerk margins and braking reserve
+changed, issue 30).
 Speed work must not change a result by more than round-off: 1e-12 in each signal's unit.
 
 Regenerate only when a result is meant to change, and say so in the commit:
