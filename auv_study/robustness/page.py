@@ -136,7 +136,9 @@ def targets_section(env, mc_stats: dict, calm=None, phases=None) -> list[str]:
     lines += ["", f"Scenario 3's turn against the other bounds: {s3.turn_s / stop_bound.time_s:.3f} × the bound of a "
               f"turn that stops on its target ({stop_bound.time_s:.2f} s), {s3.turn_s / calm_bound.time_s:.3f} × the "
               f"bound without the disturbance ({calm_bound.time_s:.2f} s, which does not know its phase in advance)."]
-    return lines + ["", "Why the misses are misses, measured, is in \"What limits it\" below.", ""]
+    missed = not all(ok for *_, ok in rows)
+    return lines + ["", ("Why the misses are misses" if missed else "What limits each ratio") +
+                    ", measured, is in \"What limits it\" below.", ""]
 
 
 def limits_section(env, out: Path) -> list[str]:
@@ -152,10 +154,15 @@ def limits_section(env, out: Path) -> list[str]:
     ideal = np.array([path_band_entry(r.step_deg, r.U, free) / r.bound_s for r in part.itertuples()])
     aim = np.array([stop_on_target_ratio(r.step_deg) for r in part.itertuples()])
     loop = part["ratio"].to_numpy(dtype=float)
+    keeps_long = chosen.disturbance_share_long * chosen.disturbance_bound
     margins = (f"k_a = {chosen.authority_margin:g}"
-               + (f" (braking with τ̂max − {chosen.disturbance_bound:g} N·m)" if chosen.disturbance_bound else "")
+               + (f" (braking with τ̂max − {chosen.disturbance_bound:g} N·m in a turn that is all slew"
+                  + (f", τ̂max − {keeps_long:g} N·m in one that holds the authority)" if keeps_long else
+                     ", with all of it in one that holds the authority)")
+                  if chosen.disturbance_bound and chosen.disturbance_share_long < 1.0 else
+                  f" (braking with τ̂max − {chosen.disturbance_bound:g} N·m)" if chosen.disturbance_bound else "")
                + f" and k_j = {chosen.jerk_margin:g}"
-               + (f" for a turn that is all slew to {chosen.jerk_margin_long:g} for one that holds the authority"
+               + (f" for a turn that is all slew and {chosen.jerk_margin_long:g} for one that holds the authority"
                   if chosen.jerk_margin_long else ""))
     stop = (part["stop_bound_s"] / part["bound_s"]).to_numpy(dtype=float) if "stop_bound_s" in part else np.array([])
     stop = stop[np.isfinite(stop)]
@@ -165,7 +172,9 @@ def limits_section(env, out: Path) -> list[str]:
     speeds = (0.4, 0.6, 0.8, 1.0)  # where the turns that hold the authority are slowest against their bound
     held = [chosen.model.tau_max(U) for U in speeds]
     authority_range = f"{min(held):.1f}-{max(held):.1f} N·m"
-    brakes = [braking_moment(chosen, U) / tau for U, tau in zip(speeds, held)]
+    short, long = math.radians(10.0), math.radians(90.0)
+    brakes = [braking_moment(chosen, U, short) / tau for U, tau in zip(speeds, held)]
+    brakes_long = [braking_moment(chosen, U, long) / tau for U, tau in zip(speeds, held)]
     past = (f"The path stops {math.degrees(chosen.stop_past_target):.2g}° past the target (at most "
             f"{100 * chosen.stop_past_share:g} % of the turn) and comes back, so it uses part of that far half. "
             if chosen.stop_past_target > 0.0 else "")
@@ -185,9 +194,14 @@ def limits_section(env, out: Path) -> list[str]:
              "(\"Margins per manoeuvre\" above). The lag-compensating allocator gives the small steps, whose turn is "
              "all slew, the actuators' full rate, so their jerk margin can be high, though not 1 (the 10° steps then "
              f"overshoot at low speed, \"Braking with the disturbance in hand\"). What is left is mostly the braking: at 0.4-1.0 m/s the "
-             f"disturbance, 1 N·m against {authority_range} of authority there, is kept in hand by braking with "
-             f"{min(brakes):.2f}-{max(brakes):.2f} of the authority, and the turns that hold the authority pay "
-             "for it.", ""]
+             f"disturbance, 1 N·m against {authority_range} of authority there, is kept in hand by braking the 10° "
+             f"steps with {min(brakes):.2f}-{max(brakes):.2f} of the authority"
+             + (", and the turns that hold the authority pay for it." if brakes_long == brakes else
+                ", while the 90° turns, which hold the authority, brake with all of it and are left with the jerk "
+                "margin (\"The reserve per manoeuvre\" above)." if min(brakes_long) > 0.999 else
+                f", and the 90° turns with {min(brakes_long):.2f}-{max(brakes_long):.2f} of it (\"The reserve per "
+                "manoeuvre\" above)."),
+             ""]
     r = rows(out, "uncertainty", BEST)
     if r is not None and len(r) and "turn.band_held" in r:
         fail = failed(r)
