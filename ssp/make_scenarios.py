@@ -68,14 +68,14 @@ REFERENCE_MODELS = {
     # all slew brakes with what leaves the design's disturbance, 1 N.m, in hand, one that holds the
     # authority with all of it ("The reserve per manoeuvre"); the governor slows the path's clock as
     # soon as the heading lags behind it (no deadband), so that the SMC turns no lag into rate before
-    # the braking, whatever the disturbance's phase (docs/robustness.md, "The far half of the band"). The path stops 0.5 deg (at most 1 % of the
-    # turn) past the target, in the band, and comes back. The feed-forward reads 0.04 s ahead, what
-    # the compensated actuators' step and rate limits leave of their lag ("The lag-compensating
-    # allocator").
+    # the braking, whatever the disturbance's phase (docs/robustness.md, "The far half of the band").
+    # The path stops 0.5 deg (at most 1 % of the turn) past the target, in the band, and comes back.
+    # The feed-forward reads 0.04 s ahead, what the compensated actuators' step and rate limits leave
+    # of their lag ("The lag-compensating allocator").
     "_best": {"use_reference_model": True, "reference_model": "planned", "authority_margin": 1.0,
               "disturbance_bound": 1.0, "disturbance_share_long": 0.0, "jerk_margin": 0.9,
-              "jerk_margin_long": 0.95, "T_delta_hat": 0.04, "T_bow_hat": 0.04, "governor_gain": 10.0, "governor_deadband": 0.0, "stop_past_target": 0.00873,
-              "stop_past_share": 0.01},
+              "jerk_margin_long": 0.95, "T_delta_hat": 0.04, "T_bow_hat": 0.04, "governor_gain": 10.0,
+              "governor_deadband": 0.0, "stop_past_target": 0.00873, "stop_past_share": 0.01},
 }
 
 

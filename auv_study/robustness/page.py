@@ -141,6 +141,34 @@ def targets_section(env, mc_stats: dict, calm=None, phases=None) -> list[str]:
                     ", measured, is in \"What limits it\" below.", ""]
 
 
+def margins_text(chosen) -> str:
+    """The planned path's margins, as the limits section names them."""
+    text = f"k_a = {chosen.authority_margin:g}"
+    reserve = chosen.disturbance_bound
+    if reserve and chosen.disturbance_share_long < 1.0:
+        kept = chosen.disturbance_share_long * reserve
+        text += (f" (braking with τ̂max − {reserve:g} N·m in a turn that is all slew"
+                 + (f", τ̂max − {kept:g} N·m in one that holds the authority)" if kept else
+                    ", with all of it in one that holds the authority)"))
+    elif reserve:
+        text += f" (braking with τ̂max − {reserve:g} N·m)"
+    text += f" and k_j = {chosen.jerk_margin:g}"
+    if chosen.jerk_margin_long:
+        text += f" for a turn that is all slew and {chosen.jerk_margin_long:g} for one that holds the authority"
+    return text
+
+
+def long_turns_braking(brakes: list[float], brakes_long: list[float]) -> str:
+    """How the 90 deg turns brake, beside the 10 deg steps' shares of the authority ``brakes``."""
+    if brakes_long == brakes:
+        return ", and the turns that hold the authority pay for it."
+    if min(brakes_long) > 0.999:
+        return (", while the 90° turns, which hold the authority, brake with all of it and are left with the jerk "
+                "margin (\"The reserve per manoeuvre\" above).")
+    return (f", and the 90° turns with {min(brakes_long):.2f}-{max(brakes_long):.2f} of it (\"The reserve per "
+            "manoeuvre\" above).")
+
+
 def limits_section(env, out: Path) -> list[str]:
     """What keeps the recommended controller from its targets: the physics or the controller, measured."""
     from dataclasses import replace
@@ -154,16 +182,7 @@ def limits_section(env, out: Path) -> list[str]:
     ideal = np.array([path_band_entry(r.step_deg, r.U, free) / r.bound_s for r in part.itertuples()])
     aim = np.array([stop_on_target_ratio(r.step_deg) for r in part.itertuples()])
     loop = part["ratio"].to_numpy(dtype=float)
-    keeps_long = chosen.disturbance_share_long * chosen.disturbance_bound
-    margins = (f"k_a = {chosen.authority_margin:g}"
-               + (f" (braking with τ̂max − {chosen.disturbance_bound:g} N·m in a turn that is all slew"
-                  + (f", τ̂max − {keeps_long:g} N·m in one that holds the authority)" if keeps_long else
-                     ", with all of it in one that holds the authority)")
-                  if chosen.disturbance_bound and chosen.disturbance_share_long < 1.0 else
-                  f" (braking with τ̂max − {chosen.disturbance_bound:g} N·m)" if chosen.disturbance_bound else "")
-               + f" and k_j = {chosen.jerk_margin:g}"
-               + (f" for a turn that is all slew and {chosen.jerk_margin_long:g} for one that holds the authority"
-                  if chosen.jerk_margin_long else ""))
+    margins = margins_text(chosen)
     stop = (part["stop_bound_s"] / part["bound_s"]).to_numpy(dtype=float) if "stop_bound_s" in part else np.array([])
     stop = stop[np.isfinite(stop)]
     stop_cost = (f"Stopping on the target itself costs little: the bound of a turn that never passes its target and "
@@ -195,12 +214,7 @@ def limits_section(env, out: Path) -> list[str]:
              "all slew, the actuators' full rate, so their jerk margin can be high, though not 1 (the 10° steps then "
              f"overshoot at low speed, \"Braking with the disturbance in hand\"). What is left is mostly the braking: at 0.4-1.0 m/s the "
              f"disturbance, 1 N·m against {authority_range} of authority there, is kept in hand by braking the 10° "
-             f"steps with {min(brakes):.2f}-{max(brakes):.2f} of the authority"
-             + (", and the turns that hold the authority pay for it." if brakes_long == brakes else
-                ", while the 90° turns, which hold the authority, brake with all of it and are left with the jerk "
-                "margin (\"The reserve per manoeuvre\" above)." if min(brakes_long) > 0.999 else
-                f", and the 90° turns with {min(brakes_long):.2f}-{max(brakes_long):.2f} of it (\"The reserve per "
-                "manoeuvre\" above)."),
+             f"steps with {min(brakes):.2f}-{max(brakes):.2f} of the authority" + long_turns_braking(brakes, brakes_long),
              ""]
     r = rows(out, "uncertainty", BEST)
     if r is not None and len(r) and "turn.band_held" in r:
